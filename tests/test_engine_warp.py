@@ -214,3 +214,25 @@ def test_missing_warp_says_how_to_install(monkeypatch):
     monkeypatch.delitem(sys.modules, "mppi_gym.engines.warp")
     with pytest.raises(ImportError, match=r"pip install 'mppi_gym\[gpu\]'"):
         importlib.import_module("mppi_gym.engines.warp")
+
+
+def test_solver_settings_reach_the_engine_copies_only(engines):
+    """iterations / graph_conditional set the engine's copies, never the caller's models."""
+    warp_engine, _, variants = engines
+    state, controls = _start(variants[0]), _controls()
+    warp_engine.rollout(state, controls)
+    assert warp_engine.usage is not None and warp_engine.usage.solver_iterations_max > 1
+    engine = WarpEngine(variants, K, T, SUBSTEPS, device="cpu", iterations=1,
+                        ls_iterations=2, graph_conditional=False)
+    try:
+        assert engine._wmodel.opt.iterations == 1 and engine._wmodel.opt.ls_iterations == 2
+        assert engine._wmodel.opt.graph_conditional is False
+        assert all(m.opt.iterations == 100 for m in variants)
+        engine.rollout(state, controls)
+        assert engine.usage is not None and engine.usage.solver_iterations_max == 1
+    finally:
+        engine.close()
+    with pytest.raises(ValueError, match="iterations must be a positive int"):
+        WarpEngine(variants, K, T, device="cpu", iterations=0)
+    with pytest.raises(ValueError, match="graph_conditional must be True, False or None"):
+        WarpEngine(variants, K, T, device="cpu", graph_conditional="no")

@@ -198,12 +198,11 @@ def test_primitive_geom_edits_match_the_compiler():
         primitive_geom_edits(model, ["sphere"], np.zeros((1, 3)), np.zeros((1, 3)))
 
 
-def test_mjx_settings_write_the_solver_options(pusher_model):
-    from mppi_gym.engines.mjx import MjxSettings
+def test_mjx_solver_overrides_reach_the_engine_copies_only(pusher_model):
+    from mppi_gym.engines.mjx import MjxEngine
 
-    fast = MjxSettings(iterations=4, ls_iterations=6).apply(pusher_model)
-    assert (fast.opt.iterations, fast.opt.ls_iterations) == (4, 6)
+    engine = MjxEngine([pusher_model], 2, 3, iterations=4, ls_iterations=6)
+    assert (engine.mjx_model.opt.iterations, engine.mjx_model.opt.ls_iterations) == (4, 6)
     assert pusher_model.opt.iterations == 100  # the given model is left alone
-    assert MjxSettings().apply(pusher_model).opt.iterations == 100
-    with pytest.raises(ValueError, match="iterations must be >= 1, got 0"):
-        MjxSettings(iterations=0)
+    with pytest.raises(ValueError, match="iterations must be a positive int or None, got 0"):
+        MjxEngine([pusher_model], 2, 3, iterations=0)

@@ -229,3 +229,15 @@ def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> None:
         getattr(model, field)[index] = np.asarray(values)
         if field in _SAMEFRAME:
             getattr(model, _SAMEFRAME[field])[index] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+
+
+def solver_overrides(iterations: int | None, ls_iterations: int | None) -> dict[str, int]:
+    """The MjOption solver fields an engine was asked to override (validated; None = keep)."""
+    out = {}
+    for name, value in (("iterations", iterations), ("ls_iterations", ls_iterations)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{name} must be a positive int or None, got {value!r}")
+        out[name] = int(value)
+    return out

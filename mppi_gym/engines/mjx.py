@@ -7,7 +7,6 @@ fields that differ between variants are batched, the rest is shared by every sam
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,31 +23,8 @@ from mppi_gym.engines.base import (
     Trajectory,
     apply_edits,
     apply_options,
+    solver_overrides,
 )
-
-
-@dataclasses.dataclass(frozen=True)
-class MjxSettings:
-    """Speed settings of the MJX engine; ``None`` keeps the model's own value.
-
-    Attributes:
-        iterations: constraint-solver iterations per step (fewer is faster, less exact).
-        ls_iterations: line-search iterations per solver iteration.
-    """
-
-    iterations: int | None = None
-    ls_iterations: int | None = None
-
-    def __post_init__(self) -> None:
-        for name, value in dataclasses.asdict(self).items():
-            if value is not None and value < 1:
-                raise ValueError(f"{name} must be >= 1, got {value}")
-
-    def apply(self, model: mujoco.MjModel) -> mujoco.MjModel:
-        """A copy of ``model`` with these settings written into ``model.opt``."""
-        out = model.__copy__()
-        apply_options(out, {k: v for k, v in dataclasses.asdict(self).items() if v is not None})
-        return out
 
 
 def _batched_model(models: Sequence[mjx.Model], num_samples: int) -> tuple[mjx.Model, Any]:
@@ -73,7 +49,14 @@ def _batched_model(models: Sequence[mjx.Model], num_samples: int) -> tuple[mjx.M
 
 
 class MjxEngine(Engine):
-    """Rolls out with MJX; the rollout is one jitted function of (model, qpos, qvel, controls)."""
+    """Rolls out with MJX; the rollout is one jitted function of (model, qpos, qvel, controls).
+
+    Args:
+        variants, num_samples, horizon, substeps: as for every :class:`Engine`.
+        iterations, ls_iterations: constraint-solver (line-search) iterations per physics step
+            for the engine's copies (fewer is faster, less exact; vmapped, every sample runs
+            until the slowest has converged or the cap); default the models' own values.
+    """
 
     name = "mjx"
 
@@ -83,11 +66,14 @@ class MjxEngine(Engine):
         num_samples: int,
         horizon: int,
         substeps: int = 1,
-        settings: MjxSettings | None = None,
+        iterations: int | None = None,
+        ls_iterations: int | None = None,
     ) -> None:
         super().__init__(variants, num_samples, horizon, substeps)
-        self.settings = settings or MjxSettings()
-        self._mj_variants = [self.settings.apply(m) for m in self.variants]
+        solver = solver_overrides(iterations, ls_iterations)
+        self._mj_variants = [m.__copy__() for m in self.variants]
+        for m in self._mj_variants:
+            apply_options(m, solver)
         self._put()
 
     def _put(self) -> None:

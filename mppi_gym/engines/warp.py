@@ -33,7 +33,15 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory, apply_edits
+from mppi_gym.engines.base import (
+    Engine,
+    FieldEdits,
+    State,
+    Trajectory,
+    apply_edits,
+    apply_options,
+    solver_overrides,
+)
 
 try:
     import mujoco_warp as mjw
@@ -231,6 +239,12 @@ def _host_models(variants: Sequence[mujoco.MjModel]) -> list[Any]:
         return [mjw.put_model(m) for m in variants]
 
 
+# Fields MuJoCo Warp reads only when sleeping is enabled (mjENBL_SLEEP) and shares between all
+# worlds. dof_length follows body sizes, so size randomization changes it; without sleeping,
+# variant 0's value is as good as any.
+_SLEEP_ONLY_FIELDS = frozenset({"dof_length"})
+
+
 def _batched_fields(hosts: Sequence[Any]) -> dict[str, np.ndarray]:
     """Stacked (V, ...) values of the model fields that differ between variants.
 
@@ -243,7 +257,10 @@ def _batched_fields(hosts: Sequence[Any]) -> dict[str, np.ndarray]:
         return out
     fields0 = list(_walk(hosts[0]))
     others = [list(_walk(h)) for h in hosts[1:]]
+    sleeping = bool(hosts[0].opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP))
     for i, (path, _, _, value, spec) in enumerate(fields0):
+        if path in _SLEEP_ONLY_FIELDS and not sleeping:
+            continue
         differs = [j + 1 for j, o in enumerate(others) if not _same(value, o[i][3])]
         if not differs:
             continue
@@ -377,6 +394,13 @@ class WarpEngine(Engine):
         nconmax: contacts per world to allocate (MuJoCo Warp pools nconmax x K for all worlds);
             default :func:`contact_buffer_sizes`. Raise it when :class:`WarpOverflowError` says.
         njmax: constraint rows per world to allocate; default :func:`contact_buffer_sizes`.
+        iterations, ls_iterations: constraint-solver (line-search) iterations per physics step
+            for the engine's copies; default the models' own ``opt`` values.
+        graph_conditional: True runs the solver loop inside the CUDA graph until every world
+            has converged (MuJoCo Warp's default, where CUDA supports conditional graph nodes);
+            False always runs ``iterations`` iterations. With thousands of worlds one of them
+            nearly always needs the most iterations, so a small fixed count is faster than a
+            large cap with early exit. Default None: MuJoCo Warp's choice.
 
     Outputs are float32 JAX arrays on the engine's device, views of the engine's buffers (no
     copy) that the next :meth:`rollout` overwrites. :attr:`usage` tells how full the contact and
@@ -394,17 +418,30 @@ class WarpEngine(Engine):
         device: Any = None,
         nconmax: int | None = None,
         njmax: int | None = None,
+        iterations: int | None = None,
+        ls_iterations: int | None = None,
+        graph_conditional: bool | None = None,
     ) -> None:
         super().__init__(variants, num_samples, horizon, substeps)
         for label, value in (("nconmax", nconmax), ("njmax", njmax)):
             if value is not None and (not isinstance(value, int | np.integer) or value < 1):
                 raise ValueError(f"{label} must be a positive int or None, got {value!r}")
+        if graph_conditional is not None and not isinstance(graph_conditional, bool):
+            raise ValueError(f"graph_conditional must be True, False or None, got "
+                             f"{graph_conditional!r}")
         self.device = _resolve_device(device)
+        self._graph_conditional = graph_conditional
+        solver = solver_overrides(iterations, ls_iterations)
         self._host_variants = [m.__copy__() for m in self.variants]
         for m in self._host_variants:
             m.opt.disableflags &= ~_NEUTRAL_DISABLE
+            apply_options(m, solver)
         self._graph: Any = None
         self._closed = False
+        # Sensors do not feed back into the dynamics, so the substeps that are not recorded may
+        # skip them, unless sensor or actuator histories (delays) or plugins read every step.
+        m0 = self._host_variants[0]
+        self._skip_unrecorded_sensors = m0.nhistory == 0 and m0.nplugin == 0
         self.usage: BufferUsage | None = None
 
         hosts = _host_models(self._host_variants)
@@ -430,8 +467,14 @@ class WarpEngine(Engine):
             self._qvel_out = wp.zeros((k, t, m.nv), dtype=float)
             self._sens_out = wp.zeros((k, t, m.nsensordata), dtype=float)
             self._peak = wp.zeros(6, dtype=int)
+        # Host ends of the graph's copies: the start state in, the buffer peaks out. Pinned, so
+        # the copies are nodes of the graph itself and a rollout makes one launch and one sync.
         self._peak_host = wp.zeros(6, dtype=int, device="cpu", pinned=self.device.is_cuda)
+        self._state_host = wp.zeros(m.nq + m.nv, dtype=float, device="cpu",
+                                    pinned=self.device.is_cuda)
+        self._state_host_np = self._state_host.numpy()  # a view: writes reach the pinned buffer
         self._capture()
+        self._views = self._shared_views()
 
     # -- construction -----------------------------------------------------------------------------
 
@@ -451,6 +494,8 @@ class WarpEngine(Engine):
         # The overflow bits are set whether or not MuJoCo Warp prints; printing from every
         # world's kernel would flood the console, and the engine raises an error instead.
         model.opt.warn_overflow = 0
+        if self._graph_conditional is not None:
+            model.opt.graph_conditional = self._graph_conditional
         if self.device.is_cuda and not wp.is_conditional_graph_supported():
             # Without conditional graph nodes (CUDA < 12.4) the solver's convergence loop cannot
             # be captured; it then runs opt.iterations iterations every step.
@@ -480,6 +525,9 @@ class WarpEngine(Engine):
         """Launch one whole rollout: reset, start state, T x (controls, substeps, record)."""
         m, d = self._wmodel, self._wdata
         k, nu = self.num_samples, self.model.nu
+        nq = self.model.nq
+        wp.copy(self._qpos0, self._state_host, 0, 0, nq)
+        wp.copy(self._qvel0, self._state_host, 0, nq, self.model.nv)
         mjw.reset_data(m, d, reset=self._reset_mask)
         wp.launch(_set_state_kernel, dim=k, inputs=[self._qpos0, self._qvel0],
                   outputs=[d.qpos, d.qvel])
@@ -488,13 +536,23 @@ class WarpEngine(Engine):
             if nu > 0:
                 wp.launch(_set_ctrl_kernel, dim=(k, nu), inputs=[self._controls, t],
                           outputs=[d.ctrl])
-            for _ in range(self.substeps):
-                mjw.step(m, d)
+            for sub in range(self.substeps):
+                # Only the last substep's sensors are recorded: the others skip the sensor
+                # stages (and the memset and rne_postconstraint that serve them).
+                skip = self._skip_unrecorded_sensors and sub < self.substeps - 1
+                flags = m.opt.disableflags
+                if skip:
+                    m.opt.disableflags = flags | int(mjw.DisableBit.SENSOR)
+                try:
+                    mjw.step(m, d)
+                finally:
+                    m.opt.disableflags = flags
                 wp.launch(_track_kernel, dim=k,
                           inputs=[d.nacon, d.ncollision, d.nefc, d.overflow, d.solver_niter],
                           outputs=[self._peak])
             wp.launch(_record_kernel, dim=k, inputs=[d.qpos, d.qvel, d.sensordata, t],
                       outputs=[self._qpos_out, self._qvel_out, self._sens_out])
+        wp.copy(self._peak_host, self._peak)
 
     def _capture(self) -> None:
         """On CUDA, build every kernel with one eager rollout, then capture the horizon."""
@@ -531,23 +589,39 @@ class WarpEngine(Engine):
         if not (np.isfinite(qpos0).all() and np.isfinite(qvel0).all()):
             raise ValueError(f"state must be finite, got qpos {state.qpos} and qvel {state.qvel}")
         with wp.ScopedDevice(self.device):
-            self._qpos0.assign(qpos0)
-            self._qvel0.assign(qvel0)
+            # The previous rollout has finished (it synchronized), so the pinned buffer is free.
+            self._state_host_np[: self.model.nq] = qpos0
+            self._state_host_np[self.model.nq:] = qvel0
             self._load_controls(controls)
             if self._graph is not None:
                 wp.capture_launch(self._graph)
             else:
                 self._run_horizon()
-            wp.copy(self._peak_host, self._peak)
             # Only Warp's stream: work JAX has queued on its own streams need not finish here.
             wp.synchronize_stream(self.device)
         self._check_overflow()
+        if self._views is not None:
+            return self._views
         return Trajectory(
             qpos=self._to_jax(self._qpos_out),
             qvel=self._to_jax(self._qvel_out),
             sensordata=self._to_jax(self._sens_out),
             layout=self.layout,
         )
+
+    def _shared_views(self) -> Trajectory | None:
+        """JAX views of the output buffers made once, if they really share the memory.
+
+        A DLPack import costs host time on every call; the buffers never move, so one set of
+        views serves every rollout. Where an import copies (possible on Warp's
+        CPU device), a cached view would go stale, so rollouts import afresh instead.
+        """
+        outs = (self._qpos_out, self._qvel_out, self._sens_out)
+        views = [self._to_jax(a) for a in outs]
+        for arr, view in zip(outs, views, strict=True):
+            if arr.size and view.unsafe_buffer_pointer() != arr.ptr:
+                return None
+        return Trajectory(qpos=views[0], qvel=views[1], sensordata=views[2], layout=self.layout)
 
     def _load_controls(self, controls: Any) -> None:
         """Copy (K, T, nu) controls into the device buffer the graph reads."""
@@ -557,7 +631,10 @@ class WarpEngine(Engine):
             src = jnp.asarray(controls, dtype=jnp.float32)
             # Warp's stream must not read the array before JAX has finished writing it.
             src.block_until_ready()
-            wp.copy(self._controls, wp.from_jax(src))
+            # A bare pointer view: no DLPack round trip on every call.
+            view: Any = wp.array(ptr=src.unsafe_buffer_pointer(), shape=self._controls.shape,
+                            dtype=float, device=self.device)
+            wp.copy(self._controls, view)
         else:
             self._controls.assign(np.ascontiguousarray(np.asarray(controls), dtype=np.float32))
 
@@ -675,4 +752,5 @@ class WarpEngine(Engine):
         self._wmodel = None
         self._wdata = None
         self._controls = self._qpos_out = self._qvel_out = self._sens_out = None
+        self._views = None
         self._closed = True
