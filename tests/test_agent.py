@@ -233,3 +233,25 @@ def test_malformed_task_models_are_named(tmp_path, monkeypatch):
         NoCompile()
     with pytest.raises(FileNotFoundError, match=r"missing\.xml does not exist"):
         Missing()
+
+
+def test_task_engine_options_and_what_the_caller_passes():
+    class Threaded(PusherReach):
+        engine_options: ClassVar[dict[str, dict[str, int]]] = {
+            "mujoco": {"nthread": 1}, "warp": {"iterations": 2}}
+
+    agent = MPPIAgent(Threaded(), engine="mujoco")  # the warp entry must not reach mujoco
+    assert agent.engine.nthread == 1
+    agent.close()
+    agent = MPPIAgent(Threaded(), engine="mujoco", nthread=2)
+    assert agent.engine.nthread == 2
+    agent.close()
+
+
+def test_planner_compiler_fields_are_checked():
+    class Typo(PusherReach):
+        planner_compiler: ClassVar[dict[str, bool]] = {"fusestatik": True}
+
+    with pytest.raises(ValueError, match=r"Typo\.planner_compiler: MjSpec has no compiler field "
+                                         "'fusestatik'"):
+        MPPIAgent(Typo(), engine="mujoco")

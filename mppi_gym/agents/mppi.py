@@ -215,7 +215,8 @@ class MPPIAgent:
         task: the task (or a registered env id, whose task is used).
         config: MPPI settings; default: the task's ``mppi`` defaults.
         engine: ``auto`` (warp on a CUDA GPU, else mujoco), ``mujoco``, ``mjx`` or ``warp``.
-        engine_options: passed to the engine (e.g. ``nthread`` for mujoco).
+        engine_options: passed to the engine (e.g. ``nthread`` for mujoco), over the task's
+            own ``engine_options`` for that engine.
 
     Use it as ``action = agent.act(obs)`` in an ordinary Gymnasium loop, or through the SB3-style
     ``predict``; call ``reset()`` at the start of every episode.
@@ -235,15 +236,16 @@ class MPPIAgent:
         self.task = task
         self.config = config if config is not None else task.mppi
         cfg = self.config
-        spec = task.spec()
+        spec = task.planner_spec()
         self.variants = make_variants(spec, task.randomization, cfg.num_variants, cfg.seed)
         for variant in self.variants:
             apply_options(variant, task.planner_options)
         model = self.variants[0]
         self.engine_name = resolve_engine(engine)
+        options = {**task.engine_options.get(self.engine_name, {}), **engine_options}
         self.engine: Engine = make_engine(
             self.engine_name, self.variants, cfg.num_samples, cfg.horizon, task.substeps,
-            **engine_options,
+            **options,
         )
         self.nu = model.nu
         limited = model.actuator_ctrllimited.astype(bool)
@@ -297,14 +299,15 @@ class MPPIAgent:
         best = jnp.einsum("k,ktu->tu", weights, controls)
         finite = jnp.isfinite(rollout_costs)
         next_controls = perturb(time_shift(best), noise, self.low, self.high, self._brake_index)
+        action = jnp.clip(best[0], self.low, self.high)
+        scalars = jnp.stack([
+            beta, eta, jnp.min(jnp.where(finite, rollout_costs, jnp.inf)),
+            effective_sample_size(weights), jnp.sum(finite)]).astype(action.dtype)
         return {
-            "action": jnp.clip(best[0], self.low, self.high),
+            # (nu + 5,): action, beta, eta, min cost, ESS, number of finite costs
+            "host": jnp.concatenate([action, scalars]),
             "next_controls": next_controls,
             "next_beta": update_beta(beta, eta, cfg.eta_min, cfg.eta_max),
-            "eta": eta,
-            "min_cost": jnp.min(jnp.where(finite, rollout_costs, jnp.inf)),
-            "ess": effective_sample_size(weights),
-            "num_finite": jnp.sum(finite),
             "costs": rollout_costs,
             "weights": weights,
         }
@@ -336,10 +339,11 @@ class MPPIAgent:
         traj = self.engine.rollout(State(parts.qpos, parts.qvel), current.controls)
         out = self._update(traj, current.controls, jnp.asarray(parts.goal), current.beta,
                            self._noise)
-        # Only scalars and the action cross to the host; V' and beta stay on the device.
-        action, beta, eta, min_cost, ess, num_finite = jax.device_get(
-            (out["action"], current.beta, out["eta"], out["min_cost"], out["ess"],
-             out["num_finite"]))
+        # Only the action and the scalars cross to the host, packed into one transfer; V' and
+        # beta stay on the device.
+        host = np.asarray(jax.device_get(out["host"]), dtype=np.float64)
+        action = host[: self.nu]
+        beta, eta, min_cost, ess, num_finite = host[self.nu:]
         num_finite = int(num_finite)
         if num_finite == 0:
             warnings.warn(

@@ -72,6 +72,11 @@ class Task(abc.ABC):
         randomization: ranges the planner's (and optionally the world's) variants come from.
         planner_options: MjOption fields set in the planner's model copies only (e.g. fewer
             solver iterations for speed); the world keeps the model's own.
+        planner_compiler: MjSpec compiler fields for the planner's copies only, e.g.
+            ``{"fusestatic": True}``: joint-less bodies merged into their parents, the same
+            dynamics with fewer kinematic-tree levels (each level is a GPU kernel launch).
+        engine_options: per engine name, keyword arguments for that engine's constructor
+            (e.g. the warp engine's solver settings); what the agent's caller passes wins.
     """
 
     model_file: ClassVar[str]
@@ -82,6 +87,8 @@ class Task(abc.ABC):
     default_mppi: ClassVar[MPPIConfig] = MPPIConfig()
     default_randomization: ClassVar[Randomization] = Randomization()
     planner_options: ClassVar[Mapping[str, Any]] = {}
+    planner_compiler: ClassVar[Mapping[str, Any]] = {}
+    engine_options: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
 
     def __init__(
         self,
@@ -106,6 +113,16 @@ class Task(abc.ABC):
         self.control_dt = float(model.opt.timestep) * self.substeps
 
     # ------------------------------------------------------------------ model
+
+    def planner_spec(self) -> mujoco.MjSpec:
+        """:meth:`spec` with :attr:`planner_compiler` applied: the planner copies' source."""
+        spec = self.spec()
+        for key, value in self.planner_compiler.items():
+            if not hasattr(spec.compiler, key):
+                raise ValueError(f"{type(self).__name__}.planner_compiler: MjSpec has no "
+                                 f"compiler field {key!r}")
+            setattr(spec.compiler, key, value)
+        return spec
 
     def spec(self) -> mujoco.MjSpec:
         """A fresh MjSpec of the task's model (nominal parameters)."""
