@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mppi_gym.engines.base import SensorLayout, Trajectory
+from mppi_gym.envs import task_for_id
 from mppi_gym.envs.panda_push import PandaPushTask, push_metric, wrap_angle
 from mppi_gym.envs.panda_reach import NUM_OBSTACLES
 
@@ -145,3 +146,26 @@ def test_objects_bad_input():
         gym.make("mppi_gym/PandaPushObjects-v0", object="F")
     with pytest.raises(ValueError, match="goal must be 0, 1, 2 or None"):
         gym.make("mppi_gym/PandaPushObjects-v0", goal=5)
+
+
+@pytest.mark.parametrize("env_id", ["mppi_gym/PandaPush-v0", "mppi_gym/PandaReach-v0"])
+def test_fused_planner_copy_has_the_worlds_dynamics(env_id):
+    """planner_compiler fuses joint-less bodies (fewer GPU kernel levels), nothing else."""
+    from mppi_gym.engines import State, make_engine
+
+    task = task_for_id(env_id)
+    world, planner = task.spec().compile(), task.planner_spec().compile()
+    assert planner.nbody < world.nbody and (planner.nq, planner.nv) == (world.nq, world.nv)
+    rng = np.random.default_rng(0)
+    controls = rng.uniform(-1.0, 1.0, (2, 20, world.nu))
+    state = State(world.qpos0.copy(), np.zeros(world.nv))
+    state.qpos[world.joint("panda/joint4").qposadr[0]] = -2.0  # inside joint4's range
+    trajs = []
+    for model in (world, planner):
+        engine = make_engine("mujoco", [model], 2, 20, task.substeps, nthread=1)
+        traj = engine.rollout(state, controls)
+        trajs.append([np.array(x) for x in (traj.qpos, traj.qvel, traj.sensordata)])
+        engine.close()
+    for a, b in zip(*trajs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    assert np.abs(trajs[0][0][:, -1] - trajs[0][0][:, 0]).max() > 0.1, "the arm did not move"

@@ -97,8 +97,21 @@ class PandaPushTask(Task):
     )
     default_randomization = Randomization(body_mass={"object": 0.3},
                                           geom_friction={"object": 0.3})
-    # Newton converges in a few iterations on this scene; the cap bounds the slowest GPU world.
+    # Newton converges in a few iterations on this scene; the cap bounds the slowest world.
     planner_options: ClassVar[Mapping[str, Any]] = {"iterations": 10, "ls_iterations": 10}
+    # The arm's base link and the stick have no joint: fused into world and link 7 they leave
+    # the same dynamics with two kinematic-tree levels (GPU kernel launches) fewer.
+    planner_compiler: ClassVar[Mapping[str, Any]] = {"fusestatic": True}
+    # On the GPU every world waits for the slowest one: in 1024 rollouts the mean is 1.5 Newton
+    # iterations but some world needs 9 at nearly every step. The warp copy runs a fixed 5, no
+    # conditional graph nodes (3 or 4 make the pushing rollouts, which need the most, wrong
+    # enough that pushes fail; measured with MuJoCo C). Buffers: at most 28 constraint rows
+    # and ~4 contacts per world were seen (benchmarks/h100/profile_push.json); the engine
+    # raises if a rollout overflows them.
+    # The mjx copy gets the same cap of 5 (its vmapped loop runs until the slowest converges).
+    engine_options: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "warp": {"iterations": 5, "graph_conditional": False, "nconmax": 16, "njmax": 64},
+        "mjx": {"iterations": 5}}
 
     def spec(self) -> mujoco.MjSpec:
         scene = mujoco.MjSpec.from_file(asset_path(self.model_file))

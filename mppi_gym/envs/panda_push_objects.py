@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -143,6 +143,10 @@ class PandaPushObjectsTask(PandaPushTask):
     # A 0.48 s horizon (T = 12) instead of PandaPush's 0.32 s: the T shape's 45 deg turn needs
     # the longer look-ahead (6/10 -> 9/10 pushes on goal 1, same seeds).
     default_mppi = dataclasses.replace(PandaPushTask.default_mppi, horizon=12)
+    # PandaPush's solver loop, but the default (strict) buffer sizes: the T shape is two boxes,
+    # up to 16 contacts with the table alone.
+    engine_options: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "warp": {"iterations": 5, "graph_conditional": False}, "mjx": {"iterations": 5}}
 
     def __init__(self, object_name: str = "A", **kwargs: Any) -> None:
         if object_name not in OBJECTS:

@@ -62,6 +62,8 @@ class PandaReachTask(Task):
     # Velocity servos 3x stiffer than the model's default (which never saturates torque):
     # reaching has no contact to be compliant in, and a stiff servo follows the plan at once.
     servo_gains: tuple[float, ...] | None = (60.0, 60.0, 60.0, 60.0, 7.0, 7.0, 7.0)
+    # The base link has no joint: fused into the world it is one GPU kernel level fewer.
+    planner_compiler: ClassVar[Mapping[str, Any]] = {"fusestatic": True}
 
     def spec(self) -> mujoco.MjSpec:
         scene = mujoco.MjSpec.from_file(asset_path(self.model_file))
