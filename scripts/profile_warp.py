@@ -1,0 +1,311 @@
+#!/usr/bin/env python
+"""Where the time of a ``warp`` rollout goes, for a task's planner model, on one CUDA device.
+
+A GPU rollout is latency-bound: K worlds run in parallel, so a rollout costs about
+(horizon x substeps) sequential physics steps, each a chain of ~100 small kernels. This script
+measures, for the planner copy the agent would build (``MPPIAgent``'s variants and the task's
+``planner_options``):
+
+1. ``stages``: one physics step split into MuJoCo Warp's stages (position, sensors, velocity,
+   actuation, acceleration, solver, integrator), each captured as its own CUDA graph and replayed;
+   median microseconds per stage and the whole step.
+2. ``kernels``: every kernel of one eager step with its GPU time (Warp's CUDA activity timing),
+   grouped by kernel name, so the sum of kernel time can be set against the step's wall time.
+3. ``variants``: the whole engine rollout (``WarpEngine.rollout``: host copies, graph replay,
+   overflow check) and the bare graph replay for planner-option variants given on the command
+   line as ``name:field=value,field=value`` (MjOption fields, ``disable=<flag>`` /
+   ``enable=<flag>`` for mjDSBL_/mjENBL_ names, ``fusestatic=1``, and the engine's
+   ``graph_conditional=0`` and ``sensor_skip=0``), with the solver's iteration statistics.
+
+Example (on the GPU machine)::
+
+    python scripts/profile_warp.py --env mppi_gym/PandaPush-v0 --k 1024 --json $OUT/prof.json \
+        --variant cg:solver=1 --variant tol:tolerance=1e-4
+
+On Warp's CPU device (``--device cpu``) only the variants section runs (no CUDA graphs there).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+import argparse
+import collections
+import datetime
+import json
+import shlex
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import mujoco_warp as mjw
+import numpy as np
+import warp as wp
+
+from mppi_gym.engines.base import State, apply_options
+from mppi_gym.engines.warp import WarpEngine
+from mppi_gym.envs import task_for_id
+from mppi_gym.randomization import make_variants
+
+# Variant keys that set the engine rather than the model (over the task's own engine_options):
+# buffer sizes, MuJoCo Warp's conditional graph nodes for the solver loop, and whether substeps
+# that are not recorded skip the sensors.
+ENGINE_KEYS = ("graph_conditional", "sensor_skip", "nconmax", "njmax", "iterations",
+               "ls_iterations")
+
+
+def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
+    """``name:field=value,...`` -> (name, {field: value})."""
+    name, _, body = text.partition(":")
+    if not name or not body:
+        raise SystemExit(f"--variant wants name:field=value[,field=value], got {text!r}")
+    fields: dict[str, Any] = {}
+    for item in body.split(","):
+        key, _, value = item.partition("=")
+        if not value:
+            raise SystemExit(f"--variant {text!r}: {item!r} is not field=value")
+        fields[key] = value
+    return name, fields
+
+
+def planner_models(env_id: str, fields: dict[str, Any]) -> tuple[list[mujoco.MjModel], Any]:
+    """The agent's variants of ``env_id`` (task planner spec and options), then ``fields``."""
+    task = task_for_id(env_id)
+    cfg = task.mppi
+    spec = task.planner_spec()
+    options = dict(fields)
+    if "fusestatic" in options:
+        spec.compiler.fusestatic = options.pop("fusestatic") not in ("0", "false")
+    variants = make_variants(spec, task.randomization, cfg.num_variants, cfg.seed)
+    for m in variants:
+        apply_options(m, task.planner_options)
+        for key, value in options.items():
+            if key in ("disable", "enable"):
+                for flag in value.split("+"):
+                    bit = int(getattr(mujoco.mjtDisableBit if key == "disable"
+                                      else mujoco.mjtEnableBit, flag))
+                    if key == "disable":
+                        m.opt.disableflags |= bit
+                    else:
+                        m.opt.enableflags |= bit
+            else:
+                current = getattr(m.opt, key)
+                apply_options(m, {key: type(current)(float(value)) if not isinstance(
+                    current, np.ndarray) else float(value)})
+    return variants, task
+
+
+def start_state(env_id: str, seed: int, steps: int, device: str | None) -> State:
+    """The world's state after ``steps`` MPPI steps (task defaults, warp engine) from reset."""
+    import gymnasium as gym
+
+    from mppi_gym.agents.mppi import MPPIAgent
+
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=seed)
+    if steps > 0:
+        agent = MPPIAgent(env_id, engine="warp", device=device)
+        for _ in range(steps):
+            obs, *_ = env.step(agent.act(obs))
+        agent.engine.close()
+    parts = env.unwrapped.task.split_obs(obs)
+    env.close()
+    return State(qpos=np.asarray(parts.qpos), qvel=np.asarray(parts.qvel))
+
+
+def random_controls(model: mujoco.MjModel, k: int, t: int, sigma: float,
+                    seed: int) -> np.ndarray:
+    """(K, T, nu) like the agent's samples around a zero plan: N(0, sigma), clipped."""
+    rng = np.random.default_rng(seed)
+    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    return np.clip(rng.normal(0.0, sigma, size=(k, t, model.nu)), low, high).astype(np.float32)
+
+
+def median_us(fn: Callable[[], None], repeats: int, sync: Callable[[], None]) -> float:
+    """Median wall microseconds of ``fn`` followed by ``sync``."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        sync()
+        times.append((time.perf_counter() - t0) * 1e6)
+    return statistics.median(times)
+
+
+def graph_of(fn: Callable[[], None], device: Any) -> Any:
+    fn()  # build and load every kernel first: a capture cannot compile
+    wp.synchronize_device(device)
+    with wp.ScopedCapture(device=device) as capture:
+        fn()
+    return capture.graph
+
+
+def stage_functions(m: Any, d: Any) -> dict[str, Callable[[], None]]:
+    """MuJoCo Warp's step, stage by stage, in the order ``mujoco_warp.step`` runs them."""
+    integrate = {
+        int(mjw.IntegratorType.EULER): mjw.euler,
+        int(mjw.IntegratorType.IMPLICITFAST): mjw.implicit,
+        int(mjw.IntegratorType.IMPLICIT): mjw.implicit,
+        int(mjw.IntegratorType.RK4): mjw.rungekutta4,
+    }[int(m.opt.integrator)]
+    return {
+        "fwd_position": lambda: mjw.fwd_position(m, d, factorize=False),
+        "sensor_pos": lambda: mjw.sensor_pos(m, d),
+        "fwd_velocity": lambda: mjw.fwd_velocity(m, d),
+        "sensor_vel": lambda: mjw.sensor_vel(m, d),
+        "fwd_actuation": lambda: mjw.fwd_actuation(m, d),
+        "fwd_acceleration": lambda: mjw.fwd_acceleration(m, d, factorize=True),
+        "solve": lambda: mjw.solve(m, d),
+        "sensor_acc": lambda: mjw.sensor_acc(m, d),
+        "integrate": lambda: integrate(m, d),
+        "step": lambda: mjw.step(m, d),
+        "reset_data": lambda: mjw.reset_data(m, d),
+    }
+
+
+def profile_stages(engine: WarpEngine, repeats: int) -> dict[str, float]:
+    m, d, dev = engine._wmodel, engine._wdata, engine.device
+    out: dict[str, float] = {}
+    with wp.ScopedDevice(dev):
+        for name, fn in stage_functions(m, d).items():
+            graph = graph_of(fn, dev)
+            out[name] = median_us(lambda g=graph: wp.capture_launch(g), repeats,
+                                  lambda: wp.synchronize_device(dev))
+    return out
+
+
+def profile_kernels(engine: WarpEngine) -> dict[str, Any]:
+    """GPU time of each kernel of one eager step (CUDA activity timing)."""
+    m, d, dev = engine._wmodel, engine._wdata, engine.device
+    with wp.ScopedDevice(dev):
+        mjw.step(m, d)
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+        t0 = time.perf_counter()
+        mjw.step(m, d)
+        wp.synchronize_device(dev)
+        wall = (time.perf_counter() - t0) * 1e6
+        results = wp.timing_end()
+    by_name: dict[str, list[float]] = collections.defaultdict(list)
+    for r in results:
+        by_name[r.name].append(r.elapsed * 1e3)  # ms -> us
+    rows = sorted(((sum(v), len(v), k) for k, v in by_name.items()), reverse=True)
+    return {
+        "eager_wall_us": wall,
+        "activities": len(results),
+        "gpu_sum_us": sum(r.elapsed for r in results) * 1e3,
+        "by_name": [{"name": k, "count": n, "us": round(s, 2)} for s, n, k in rows],
+    }
+
+
+def profile_variant(env_id: str, fields: dict[str, Any], k: int, device: str | None,
+                    repeats: int, state: State) -> dict[str, Any]:
+    model_fields = {f: v for f, v in fields.items() if f not in ENGINE_KEYS}
+    variants, task = planner_models(env_id, model_fields)
+    cfg = task.mppi
+    t0 = time.perf_counter()
+    engine_kwargs = dict(task.engine_options.get("warp", {}))
+    engine_kwargs.update({f: int(fields[f]) for f in ENGINE_KEYS[2:] if f in fields})
+    if "graph_conditional" in fields:
+        engine_kwargs["graph_conditional"] = fields["graph_conditional"] not in ("0", "")
+    engine = WarpEngine(variants, k, cfg.horizon, task.substeps, device=device, **engine_kwargs)
+    if "sensor_skip" in fields:
+        engine._skip_unrecorded_sensors = fields["sensor_skip"] not in ("0", "")
+        engine._capture()
+    build_s = time.perf_counter() - t0
+    controls = random_controls(variants[0], k, cfg.horizon, float(np.mean(cfg.sigma)), 0)
+    engine.rollout(state, controls)
+    dev = engine.device
+    row: dict[str, Any] = {
+        "fields": fields, "engine_options": engine_kwargs, "build_s": round(build_s, 2),
+        "nconmax": engine.nconmax, "njmax": engine.njmax, "nbody": variants[0].nbody,
+        "cuda_graph": engine.uses_cuda_graph,
+    }
+    row["rollout_ms"] = median_us(lambda: engine.rollout(state, controls), repeats,
+                                  lambda: None) / 1e3
+    usage = engine.usage
+    row["usage"] = None if usage is None else usage.__dict__
+    if engine.uses_cuda_graph:
+        row["graph_replay_ms"] = median_us(lambda: wp.capture_launch(engine._graph), repeats,
+                                           lambda: wp.synchronize_device(dev)) / 1e3
+        steps = cfg.horizon * task.substeps
+        row["per_physics_step_us"] = row["graph_replay_ms"] * 1e3 / steps
+    row["engine"] = engine
+    return row
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="mppi_gym/PandaPush-v0")
+    p.add_argument("--k", type=int, default=1024)
+    p.add_argument("--device", default=None, help="Warp device (default CUDA)")
+    p.add_argument("--repeats", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--warm-steps", type=int, default=40,
+                   help="MPPI steps before the profiled state (default 40: the stick at the block)")
+    p.add_argument("--variant", action="append", default=[], metavar="NAME:FIELD=VALUE,...")
+    p.add_argument("--no-stages", dest="stages", action="store_false")
+    p.add_argument("--json", type=Path, required=True)
+    args = p.parse_args(argv)
+
+    doc: dict[str, Any] = {
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "command": shlex.join([sys.executable, *sys.argv]),
+        "env": args.env, "k": args.k, "variants": {},
+    }
+    try:
+        import subprocess
+
+        doc["card"] = subprocess.run(
+            ["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
+            capture_output=True, text=True, check=False).stdout.strip()
+    except OSError:
+        doc["card"] = None
+
+    def write() -> None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(doc, indent=1, default=str))
+
+    state = start_state(args.env, args.seed, args.warm_steps, args.device)
+    doc["state_qpos"] = np.asarray(state.qpos).tolist()
+    specs = [("base", {})] + [parse_variant(v) for v in args.variant]
+    for i, (name, fields) in enumerate(specs):
+        try:
+            row = profile_variant(args.env, fields, args.k, args.device, args.repeats, state)
+        except Exception as err:  # keep going: one bad variant must not lose the others
+            doc["variants"][name] = {"fields": fields, "error": repr(err)}
+            print(f"{name}: {err!r}", flush=True)
+            write()
+            continue
+        engine = row.pop("engine")
+        if args.stages and engine.uses_cuda_graph and i == 0:
+            doc["stages_us"] = profile_stages(engine, args.repeats)
+            try:
+                doc["kernels"] = profile_kernels(engine)
+            except Exception as err:  # CUDA activity timing needs CUPTI
+                doc["kernels"] = {"error": repr(err)}
+        engine.close()
+        doc["variants"][name] = row
+        print(f"{name:>14}: rollout {row['rollout_ms']:.2f} ms, replay "
+              f"{row.get('graph_replay_ms', float('nan')):.2f} ms, iterations "
+              f"{row['usage']['solver_iterations_mean']:.2f} mean "
+              f"{row['usage']['solver_iterations_max']} max", flush=True)
+        write()
+    if "stages_us" in doc:
+        print("stages [us]:", {k: round(v, 1) for k, v in doc["stages_us"].items()})
+    if isinstance(doc.get("kernels"), dict) and "by_name" in doc["kernels"]:
+        kern = doc["kernels"]
+        print(f"eager step {kern['eager_wall_us']:.0f} us wall, {kern['activities']} "
+              f"activities, {kern['gpu_sum_us']:.0f} us GPU")
+        for r in kern["by_name"][:25]:
+            print(f"  {r['us']:8.1f} us  x{r['count']:<3} {r['name'][:90]}")
+    write()
+
+
+if __name__ == "__main__":
+    main()
