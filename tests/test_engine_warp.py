@@ -236,3 +236,13 @@ def test_solver_settings_reach_the_engine_copies_only(engines):
         WarpEngine(variants, K, T, device="cpu", iterations=0)
     with pytest.raises(ValueError, match="graph_conditional must be True, False or None"):
         WarpEngine(variants, K, T, device="cpu", graph_conditional="no")
+
+
+def test_mesh_size_variants_are_refused_with_a_reason():
+    xml = """<mujoco><asset><mesh name="tet" vertex="0 0 0 1 0 0 0 1 0 0 0 1"
+               scale="{s} {s} {s}"/></asset>
+             <worldbody><body><freejoint/><geom type="mesh" mesh="tet"/></body></worldbody>
+             </mujoco>"""
+    variants = [mujoco.MjModel.from_xml_string(xml.format(s=s)) for s in (0.1, 0.12)]
+    with pytest.raises(ValueError, match="mesh sizes cannot be randomized per rollout"):
+        WarpEngine(variants, 2, 2, device="cpu")

@@ -265,6 +265,13 @@ def _batched_fields(hosts: Sequence[Any]) -> dict[str, np.ndarray]:
         if not differs:
             continue
         if not (isinstance(value, wp.array) and _is_world_batchable(spec)):
+            if path.startswith("mesh_"):
+                raise ValueError(
+                    f"model variant {differs[0]} differs from variant 0 in MuJoCo Warp field "
+                    f"{path!r}: MuJoCo Warp shares mesh geometry between all worlds, so mesh "
+                    "sizes cannot be randomized per rollout; leave mesh geoms out of the "
+                    "planner's geom_size randomization for the warp engine"
+                )
             raise ValueError(
                 f"model variant {differs[0]} differs from variant 0 in MuJoCo Warp field "
                 f"{path!r}, which is shared by all worlds and cannot vary per world; vary only "
