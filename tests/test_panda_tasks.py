@@ -99,7 +99,7 @@ def test_reach_layout():
                          [("mppi_gym/PandaPush-v0", {"goal_pose": 2}, 0),
                           ("mppi_gym/PandaReach-v0", {}, 1)])
 def test_mppi_solves_the_panda_tasks(env_id, kwargs, seed):
-    """One seeded episode each on the task defaults (K = 128) with the CPU engine."""
+    """One seeded episode each on the task defaults with the CPU engine."""
     from mppi_gym.agents import MPPIAgent
     from mppi_gym.evaluation import run_episode
 
@@ -169,3 +169,27 @@ def test_fused_planner_copy_has_the_worlds_dynamics(env_id):
     for a, b in zip(*trajs, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     assert np.abs(trajs[0][0][:, -1] - trajs[0][0][:, 0]).max() > 0.1, "the arm did not move"
+
+
+def test_reach_layouts_leave_the_goal_reachable(monkeypatch):
+    """Seed 73 of the first sampler put every IK solution at its goal inside an obstacle; the
+    sampler now redraws such layouts, and only those (the others keep their seeds' layouts)."""
+    from mppi_gym.envs.panda_reach import PandaReachEnv
+
+    env = gym.make("mppi_gym/PandaReach-v0").unwrapped
+    checked = PandaReachEnv._goal_is_reachable
+    draws = {}
+    for patched in (False, True):
+        if patched:
+            monkeypatch.setattr(PandaReachEnv, "_goal_is_reachable", lambda *a: True)
+        for seed in (0, 1, 73):
+            env.reset(seed=seed)
+            draws[patched, seed] = (env._goal.copy(), env._scene.copy())
+    for seed in (0, 1):
+        np.testing.assert_array_equal(draws[False, seed][0], draws[True, seed][0])
+    old_goal, old_scene = draws[True, 73]
+    assert not checked(env, env._layout(old_scene), old_goal)
+    new_goal, new_scene = draws[False, 73]
+    assert not np.array_equal(new_goal, old_goal)
+    assert checked(env, env._layout(new_scene), new_goal)
+    env.close()

@@ -54,8 +54,11 @@ class PandaReachTask(Task):
     goal_dim = 3
     scene_dim = 4 * NUM_OBSTACLES
     Weights = ReachWeights
+    # K = 512 and a 0.4 s horizon (T = 10): 100 seeds on two CPU cores reach in 0.75 s on
+    # average (K = 128, T = 8: 0.87 s; K = 256, T = 10: 0.85 s; K = 512, T = 8: 0.83 s), with
+    # an act time (~50 ms) within the paper's solver time (63 ms).
     default_mppi = MPPIConfig(
-        num_samples=128, horizon=8, sigma=2.0, gamma=1.0, beta=1.0, eta_min=2.0,
+        num_samples=512, horizon=10, sigma=2.0, gamma=1.0, beta=1.0, eta_min=2.0,
         eta_max=5.0, noise="halton", knots=3, num_variants=1,
     )
     goal_radius = 0.05
@@ -104,6 +107,11 @@ class PandaReachEnv(TaskEnv):
         m = self.model
         self._arm_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0
                            and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        # IK restarts of the reachability check: home, then fixed draws over the joint ranges
+        # (their own generator: the episode's random stream must not depend on them).
+        fixed = np.random.default_rng(0).uniform(m.jnt_range[:7, 0], m.jnt_range[:7, 1],
+                                                 (23, 7))
+        self._ik_starts = np.vstack([PANDA_HOME, fixed])
 
     def _start_ee(self, qpos: np.ndarray) -> np.ndarray:
         data = mujoco.MjData(self.model)
@@ -111,16 +119,52 @@ class PandaReachEnv(TaskEnv):
         mujoco.mj_kinematics(self.model, data)
         return data.site_xpos[self._ee].copy()
 
-    def _obstacle_contacts(self, qpos: np.ndarray, scene: np.ndarray) -> int:
-        """Contacts of the arm at ``qpos`` with the obstacles of ``scene``."""
+    def _layout(self, scene: np.ndarray) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """A copy of the world's model with the obstacles of ``scene``, and data for it."""
         model = self.model.__copy__()
         apply_edits(model, self.task.scene_edits(model, scene))
-        data = mujoco.MjData(model)
+        return model, mujoco.MjData(model)
+
+    def _obstacle_contacts(self, layout: tuple[mujoco.MjModel, mujoco.MjData],
+                           qpos: np.ndarray) -> int:
+        """Contacts of the arm at ``qpos`` with the obstacles of ``layout``."""
+        model, data = layout
         data.qpos[:] = qpos
         mujoco.mj_forward(model, data)
         obstacles = set(self._obstacle_ids)
         return sum(int(c.geom1 in obstacles or c.geom2 in obstacles)
                    for c in data.contact[: data.ncon])
+
+    def _goal_is_reachable(self, layout: tuple[mujoco.MjModel, mujoco.MjData],
+                           goal: np.ndarray) -> bool:
+        """Whether some arm configuration puts the flange within 0.8 goal radii of ``goal``
+        without touching an obstacle (damped least-squares IK from fixed restarts).
+
+        Without this check about one layout in a hundred has no such configuration at all
+        (seed 73 of the first sampler: 258 IK solutions, every one inside an obstacle), and
+        no planner could succeed there. The restarts are fixed, so the episode's own random
+        stream is untouched and every layout that passes is the one drawn before.
+        """
+        model, data = layout
+        low, high = model.jnt_range[:7, 0], model.jnt_range[:7, 1]
+        jac = np.zeros((3, model.nv))
+        for start in self._ik_starts:
+            data.qpos[:7] = start
+            for _ in range(100):
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_comPos(model, data)
+                error = goal - data.site_xpos[self._ee]
+                if np.linalg.norm(error) < 0.5 * PandaReachTask.goal_radius:
+                    break
+                mujoco.mj_jacSite(model, data, jac, None, self._ee)
+                step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * np.eye(3), error)
+                data.qpos[:7] = np.clip(data.qpos[:7] + 0.5 * step[:7], low, high)
+            mujoco.mj_kinematics(model, data)
+            close = np.linalg.norm(goal - data.site_xpos[self._ee]) < (
+                0.8 * PandaReachTask.goal_radius)
+            if close and not self._obstacle_contacts(layout, data.qpos.copy()):
+                return True
+        return False
 
     def sample_episode(self, rng: np.random.Generator):
         for _ in range(100):
@@ -138,9 +182,13 @@ class PandaReachEnv(TaskEnv):
                     continue
                 obstacles.append(np.array([*centre, r]))
             scene = np.concatenate(obstacles)
-            if not self._obstacle_contacts(qpos, scene):  # none may touch the arm at the start
+            layout = self._layout(scene)
+            # None may touch the arm at the start, and the goal must be reachable without one.
+            if (not self._obstacle_contacts(layout, qpos)
+                    and self._goal_is_reachable(layout, goal)):
                 return qpos, np.zeros(7), goal, scene
-        raise RuntimeError("could not draw a start, goal and obstacles that do not touch")
+        raise RuntimeError("could not draw a start, goal and obstacles that do not touch and "
+                           "leave the goal reachable")
 
     def reset_model(self) -> np.ndarray:
         obs = super().reset_model()
