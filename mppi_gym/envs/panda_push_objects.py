@@ -141,8 +141,10 @@ class PandaPushObjectsTask(PandaPushTask):
 
     model_file = "panda_push_objects/scene.xml"
     # A 0.48 s horizon (T = 12) instead of PandaPush's 0.32 s: the T shape's 45 deg turn needs
-    # the longer look-ahead (6/10 -> 9/10 pushes on goal 1, same seeds).
-    default_mppi = dataclasses.replace(PandaPushTask.default_mppi, horizon=12)
+    # the longer look-ahead (6/10 -> 9/10 pushes on goal 1, same seeds). K = 256 (act ~50 ms
+    # on two CPU cores): with 192, the triangle and the T shape end 3-4 of 30 pushes just
+    # outside the tolerance (5.5-6 cm), with 256 one of 60 (benchmarks/NOTES.md).
+    default_mppi = dataclasses.replace(PandaPushTask.default_mppi, horizon=12, num_samples=256)
     # PandaPush's solver loop, but the default (strict) buffer sizes: the T shape is two boxes,
     # up to 16 contacts with the table alone.
     engine_options: ClassVar[Mapping[str, Mapping[str, Any]]] = {
