@@ -28,8 +28,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import mujoco
-
 from mppi_gym.agents import MPPIAgent
 from mppi_gym.engines import resolve_engine
 from mppi_gym.envs import task_for_id
@@ -45,25 +43,6 @@ TABLES: dict[str, tuple[str, int, list[tuple[dict[str, Any], list[dict[str, Any]
 }
 
 
-def without_mesh_sizes(env_id: str, task: Any, task_kwargs: dict[str, Any]) -> tuple[Any, Any]:
-    """The task with its planner's mesh-size randomization dropped, and a note saying so.
-
-    MuJoCo Warp shares mesh vertices between all worlds, so variants whose meshes were scaled
-    cannot be batched (the engine raises). The world keeps its own randomization.
-    """
-    rnd = task.randomization
-    model = task.spec().compile()
-    meshes = [g for g in rnd.geom_size if model.geom(g).type == mujoco.mjtGeom.mjGEOM_MESH]
-    if not meshes:
-        return task, None
-    sizes = {g: v for g, v in rnd.geom_size.items() if g not in meshes}
-    planner = task_for_id(env_id, **task_kwargs,
-                          randomization=dataclasses.replace(rnd, geom_size=sizes))
-    return planner, (f"warp: the planner's variants keep the nominal size of mesh geoms "
-                     f"{meshes} (MuJoCo Warp shares mesh vertices between worlds); the world "
-                     "still draws them")
-
-
 def run_table(name: str, engine: str, samples: int | None, seed: int,
               episodes: int | None = None,
               save: Callable[[list[dict[str, Any]]], None] | None = None) -> list[dict[str, Any]]:
@@ -73,9 +52,6 @@ def run_table(name: str, engine: str, samples: int | None, seed: int,
     runs = []
     for task_kwargs, run_kwargs in groups:
         task = task_for_id(env_id, **task_kwargs)
-        note = None
-        if resolve_engine(engine) == "warp":
-            task, note = without_mesh_sizes(env_id, task, task_kwargs)
         config = task.mppi if samples is None else dataclasses.replace(task.mppi,
                                                                        num_samples=samples)
         config = dataclasses.replace(config, seed=seed)
@@ -87,7 +63,7 @@ def run_table(name: str, engine: str, samples: int | None, seed: int,
                 summary = summarize(results)
                 runs.append({
                     "env_id": env_id, "env_kwargs": env_kwargs, "engine": agent.engine_name,
-                    "planner_note": note,
+                    "planner_randomization": dataclasses.asdict(agent.randomization),
                     "config": dataclasses.asdict(config), "summary": summary,
                     "wall_s": round(time.perf_counter() - start, 1),
                     "episodes": [r.summary() for r in results],

@@ -193,3 +193,29 @@ def test_reach_layouts_leave_the_goal_reachable(monkeypatch):
     assert not np.array_equal(new_goal, old_goal)
     assert checked(env, env._layout(new_scene), new_goal)
     env.close()
+
+
+def test_mesh_objects_plan_on_warp_with_nominal_mesh_sizes():
+    """MuJoCo Warp shares meshes between worlds: the 12-gon prism keeps its nominal size in
+    the warp planner's variants (said in a warning) and still varies on mujoco."""
+    pytest.importorskip("mujoco_warp")
+    import dataclasses
+
+    from mppi_gym.agents import MPPIAgent
+
+    env = gym.make("mppi_gym/PandaPushObjects-v0", object="C", goal=0)
+    task = env.unwrapped.task
+    assert "object" in task.planner_randomization("mujoco").geom_size
+    config = dataclasses.replace(task.mppi, num_samples=16, horizon=2)
+    with pytest.warns(UserWarning, match=r"keep the nominal size of mesh geoms \['object'\]"):
+        agent = MPPIAgent(task, config, engine="warp", device="cpu")
+    try:
+        assert "object" not in agent.randomization.geom_size
+        assert agent.randomization.geom_friction == task.randomization.geom_friction
+        assert agent.randomization.body_mass == task.randomization.body_mass
+        obs, _ = env.reset(seed=0)
+        action = agent.act(obs)
+        assert action.shape == (7,) and np.all(np.isfinite(action))
+    finally:
+        agent.close()
+        env.close()

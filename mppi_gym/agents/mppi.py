@@ -236,12 +236,13 @@ class MPPIAgent:
         self.task = task
         self.config = config if config is not None else task.mppi
         cfg = self.config
+        self.engine_name = resolve_engine(engine)
         spec = task.planner_spec()
-        self.variants = make_variants(spec, task.randomization, cfg.num_variants, cfg.seed)
+        self.randomization = task.planner_randomization(self.engine_name)
+        self.variants = make_variants(spec, self.randomization, cfg.num_variants, cfg.seed)
         for variant in self.variants:
             apply_options(variant, task.planner_options)
         model = self.variants[0]
-        self.engine_name = resolve_engine(engine)
         options = {**task.engine_options.get(self.engine_name, {}), **engine_options}
         self.engine: Engine = make_engine(
             self.engine_name, self.variants, cfg.num_samples, cfg.horizon, task.substeps,

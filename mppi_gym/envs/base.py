@@ -14,6 +14,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import os
+import warnings
 from collections.abc import Mapping
 from importlib import resources
 from typing import Any, ClassVar
@@ -113,6 +114,28 @@ class Task(abc.ABC):
         self.control_dt = float(model.opt.timestep) * self.substeps
 
     # ------------------------------------------------------------------ model
+
+    def planner_randomization(self, engine: str) -> Randomization:
+        """The ranges the planner's variants for ``engine`` are drawn from.
+
+        The task's :attr:`randomization`, except on ``warp``: MuJoCo Warp shares mesh geometry
+        between all worlds, so there mesh geoms keep their nominal size (a warning says which);
+        masses, friction and primitive sizes still vary per rollout.
+        """
+        rnd = self.randomization
+        if engine != "warp" or not rnd.geom_size:
+            return rnd
+        model = self.planner_spec().compile()
+        meshes = [g for g in rnd.geom_size
+                  if model.geom(g).type == mujoco.mjtGeom.mjGEOM_MESH]
+        if not meshes:
+            return rnd
+        warnings.warn(
+            f"{type(self).__name__} on warp: the planner's variants keep the nominal size of "
+            f"mesh geoms {meshes} (MuJoCo Warp shares mesh geometry between worlds); their "
+            "masses and friction still vary", UserWarning, stacklevel=3)
+        sizes = {g: v for g, v in rnd.geom_size.items() if g not in meshes}
+        return dataclasses.replace(rnd, geom_size=sizes)
 
     def planner_spec(self) -> mujoco.MjSpec:
         """:meth:`spec` with :attr:`planner_compiler` applied: the planner copies' source."""
