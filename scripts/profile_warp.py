@@ -22,7 +22,9 @@ Example (on the GPU machine)::
     python scripts/profile_warp.py --env mppi_gym/PandaPush-v0 --k 1024 --json $OUT/prof.json \
         --variant cg:solver=1 --variant tol:tolerance=1e-4
 
-On Warp's CPU device (``--device cpu``) only the variants section runs (no CUDA graphs there).
+``--agent`` adds ``agent_ms``: a whole ``MPPIAgent.act`` against its rollout, its jitted update
+and its host transfer, each timed alone. On Warp's CPU device (``--device cpu``) the stages and
+kernels sections are skipped (no CUDA graphs there).
 """
 
 from __future__ import annotations
@@ -239,6 +241,50 @@ def profile_variant(env_id: str, fields: dict[str, Any], k: int, device: str | N
     return row
 
 
+def profile_agent(env_id: str, k: int, device: str | None, repeats: int,
+                  seed: int) -> dict[str, float]:
+    """Median ms of one ``MPPIAgent.act`` and of its parts, measured one by one: the engine's
+    rollout, the jitted update (cost, weights, next samples) and the host transfer."""
+    import dataclasses
+
+    import gymnasium as gym
+    import jax
+
+    from mppi_gym.agents.mppi import MPPIAgent
+
+    task = task_for_id(env_id)
+    config = dataclasses.replace(task.mppi, num_samples=k)
+    agent = MPPIAgent(task, config, engine="warp", device=device)
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(5):
+        obs, *_ = env.step(agent.act(obs))
+    times: dict[str, list[float]] = collections.defaultdict(list)
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        action = agent.act(obs)
+        times["act"].append(time.perf_counter() - t0)
+        obs, *_ = env.step(action)
+    parts = task.split_obs(obs)
+    slot = agent._plans[0]
+    goal = jax.numpy.asarray(parts.goal)
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        traj = agent.engine.rollout(State(parts.qpos, parts.qvel), slot.controls)
+        t1 = time.perf_counter()
+        out = agent._update(traj, slot.controls, goal, slot.beta, agent._noise)
+        jax.block_until_ready(out)
+        t2 = time.perf_counter()
+        jax.device_get(out["host"])
+        t3 = time.perf_counter()
+        times["rollout"].append(t1 - t0)
+        times["update"].append(t2 - t1)
+        times["host_transfer"].append(t3 - t2)
+    agent.close()
+    env.close()
+    return {name: 1e3 * statistics.median(v) for name, v in times.items()}
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default="mppi_gym/PandaPush-v0")
@@ -250,6 +296,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                    help="MPPI steps before the profiled state (default 40: the stick at the block)")
     p.add_argument("--variant", action="append", default=[], metavar="NAME:FIELD=VALUE,...")
     p.add_argument("--no-stages", dest="stages", action="store_false")
+    p.add_argument("--agent", action="store_true",
+                   help="also time MPPIAgent.act and its parts (rollout, update, transfer)")
     p.add_argument("--json", type=Path, required=True)
     args = p.parse_args(argv)
 
@@ -295,6 +343,10 @@ def main(argv: Sequence[str] | None = None) -> None:
               f"{row.get('graph_replay_ms', float('nan')):.2f} ms, iterations "
               f"{row['usage']['solver_iterations_mean']:.2f} mean "
               f"{row['usage']['solver_iterations_max']} max", flush=True)
+        write()
+    if args.agent:
+        doc["agent_ms"] = profile_agent(args.env, args.k, args.device, args.repeats, args.seed)
+        print("agent [ms]:", {k: round(v, 2) for k, v in doc["agent_ms"].items()}, flush=True)
         write()
     if "stages_us" in doc:
         print("stages [us]:", {k: round(v, 1) for k, v in doc["stages_us"].items()})
