@@ -73,7 +73,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_id(args.id)
     from mppi_gym.agents import MPPIAgent
     from mppi_gym.envs import task_for_id
-    from mppi_gym.evaluation import run_episodes, summarize, write_report
+    from mppi_gym.evaluation import run_episodes, run_record, write_report
 
     try:
         task = task_for_id(args.id, **args.env_kwargs)
@@ -96,16 +96,12 @@ def cmd_run(args: argparse.Namespace) -> int:
                                env_kwargs=args.env_kwargs, progress=_Progress(args.episodes))
     finally:
         agent.close()
-    summary = summarize(results)
+    record = run_record(args.id, args.env_kwargs, agent, results)
     print(f"\n{args.id} ({agent.engine_name}, K={config.num_samples}, T={config.horizon})")
-    print(_table(summary))
+    print(_table(record["summary"]))
     if args.json:
         command = "mppi-gym " + " ".join(shlex.quote(a) for a in args.argv)
-        write_report(args.json, {
-            "env_id": args.id, "env_kwargs": args.env_kwargs, "engine": agent.engine_name,
-            "config": dataclasses.asdict(config), "summary": summary,
-            "episodes": [r.summary() for r in results],
-        }, command)
+        write_report(args.json, record, command)
         print(f"wrote {args.json}", file=sys.stderr)
     return 0
 

@@ -165,6 +165,18 @@ def _gpu_name() -> str | None:
     return out.strip().splitlines()[0] if out.strip() else None
 
 
+def run_record(env_id: str, env_kwargs: dict[str, Any], agent: Any,
+               results: Sequence[EpisodeResult]) -> dict[str, Any]:
+    """What one run of MPPI on ``env_id`` reports: engine, MPPI settings, the planner's
+    randomization ranges, the summary and every episode (``mppi-gym run --json``)."""
+    return {
+        "env_id": env_id, "env_kwargs": env_kwargs, "engine": agent.engine_name,
+        "config": dataclasses.asdict(agent.config),
+        "planner_randomization": dataclasses.asdict(agent.randomization),
+        "summary": summarize(results), "episodes": [r.summary() for r in results],
+    }
+
+
 def write_report(path: str, payload: dict[str, Any], command: str) -> None:
     """Write ``payload`` as JSON with the date, the machine and the command that made it."""
     report = {

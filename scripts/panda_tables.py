@@ -31,7 +31,7 @@ from typing import Any
 from mppi_gym.agents import MPPIAgent
 from mppi_gym.engines import resolve_engine
 from mppi_gym.envs import task_for_id
-from mppi_gym.evaluation import run_episodes, summarize, write_report
+from mppi_gym.evaluation import run_episodes, run_record, write_report
 
 # table -> (env id, episodes per run, [(task kwargs, [env kwargs of each run sharing it])])
 TABLES: dict[str, tuple[str, int, list[tuple[dict[str, Any], list[dict[str, Any]]]]]] = {
@@ -60,14 +60,9 @@ def run_table(name: str, engine: str, samples: int | None, seed: int,
             for env_kwargs in run_kwargs:
                 start = time.perf_counter()
                 results = run_episodes(env_id, agent, episodes, seed, env_kwargs=env_kwargs)
-                summary = summarize(results)
-                runs.append({
-                    "env_id": env_id, "env_kwargs": env_kwargs, "engine": agent.engine_name,
-                    "planner_randomization": dataclasses.asdict(agent.randomization),
-                    "config": dataclasses.asdict(config), "summary": summary,
-                    "wall_s": round(time.perf_counter() - start, 1),
-                    "episodes": [r.summary() for r in results],
-                })
+                runs.append({**run_record(env_id, env_kwargs, agent, results),
+                             "wall_s": round(time.perf_counter() - start, 1)})
+                summary = runs[-1]["summary"]
                 if save is not None:
                     save(runs)
                 print(f"{name} {env_kwargs}: {summary['successes']}/{summary['episodes']} "
