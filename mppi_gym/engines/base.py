@@ -231,13 +231,18 @@ def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> None:
             getattr(model, _SAMEFRAME[field])[index] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
 
 
-def solver_overrides(iterations: int | None, ls_iterations: int | None) -> dict[str, int]:
-    """The MjOption solver fields an engine was asked to override (validated; None = keep)."""
-    out = {}
+def solver_copies(variants: Sequence[mujoco.MjModel], iterations: int | None,
+                  ls_iterations: int | None) -> list[mujoco.MjModel]:
+    """Copies of ``variants`` for an engine to own, with the solver (line-search) iteration
+    counts it was asked for written into ``opt`` (None keeps the model's own)."""
+    options = {}
     for name, value in (("iterations", iterations), ("ls_iterations", ls_iterations)):
         if value is None:
             continue
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
             raise ValueError(f"{name} must be a positive int or None, got {value!r}")
-        out[name] = int(value)
-    return out
+        options[name] = int(value)
+    copies = [m.__copy__() for m in variants]
+    for m in copies:
+        apply_options(m, options)
+    return copies

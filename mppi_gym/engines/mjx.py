@@ -22,8 +22,7 @@ from mppi_gym.engines.base import (
     State,
     Trajectory,
     apply_edits,
-    apply_options,
-    solver_overrides,
+    solver_copies,
 )
 
 
@@ -70,10 +69,7 @@ class MjxEngine(Engine):
         ls_iterations: int | None = None,
     ) -> None:
         super().__init__(variants, num_samples, horizon, substeps)
-        solver = solver_overrides(iterations, ls_iterations)
-        self._mj_variants = [m.__copy__() for m in self.variants]
-        for m in self._mj_variants:
-            apply_options(m, solver)
+        self._mj_variants = solver_copies(self.variants, iterations, ls_iterations)
         self._put()
 
     def _put(self) -> None:

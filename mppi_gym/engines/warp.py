@@ -39,8 +39,7 @@ from mppi_gym.engines.base import (
     State,
     Trajectory,
     apply_edits,
-    apply_options,
-    solver_overrides,
+    solver_copies,
 )
 
 try:
@@ -438,11 +437,9 @@ class WarpEngine(Engine):
                              f"{graph_conditional!r}")
         self.device = _resolve_device(device)
         self._graph_conditional = graph_conditional
-        solver = solver_overrides(iterations, ls_iterations)
-        self._host_variants = [m.__copy__() for m in self.variants]
+        self._host_variants = solver_copies(self.variants, iterations, ls_iterations)
         for m in self._host_variants:
             m.opt.disableflags &= ~_NEUTRAL_DISABLE
-            apply_options(m, solver)
         self._graph: Any = None
         self._closed = False
         # Sensors do not feed back into the dynamics, so the substeps that are not recorded may
