@@ -205,7 +205,7 @@ def test_mesh_objects_plan_on_warp_with_nominal_mesh_sizes():
 
     env = gym.make("mppi_gym/PandaPushObjects-v0", object="C", goal=0)
     task = env.unwrapped.task
-    assert "object" in task.planner_randomization("mujoco").geom_size
+    assert "object" in task.planner_randomization(varies_meshes=True).geom_size
     config = dataclasses.replace(task.mppi, num_samples=16, horizon=2)
     with pytest.warns(UserWarning, match=r"keep the nominal size of mesh geoms \['object'\]"):
         agent = MPPIAgent(task, config, engine="warp", device="cpu")

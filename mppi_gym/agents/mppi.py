@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mppi_gym.agents.sampling import NoiseKind, sample_noise
-from mppi_gym.engines import Engine, State, Trajectory, make_engine, resolve_engine
+from mppi_gym.engines import Engine, State, Trajectory, engine_class, resolve_engine
 from mppi_gym.engines.base import apply_options
 from mppi_gym.randomization import make_variants
 
@@ -238,16 +238,15 @@ class MPPIAgent:
         cfg = self.config
         self.engine_name = resolve_engine(engine)
         spec = task.planner_spec()
-        self.randomization = task.planner_randomization(self.engine_name)
+        engine_cls = engine_class(self.engine_name)
+        self.randomization = task.planner_randomization(engine_cls.varies_meshes)
         self.variants = make_variants(spec, self.randomization, cfg.num_variants, cfg.seed)
         for variant in self.variants:
             apply_options(variant, task.planner_options)
         model = self.variants[0]
         options = {**task.engine_options.get(self.engine_name, {}), **engine_options}
-        self.engine: Engine = make_engine(
-            self.engine_name, self.variants, cfg.num_samples, cfg.horizon, task.substeps,
-            **options,
-        )
+        self.engine: Engine = engine_cls(self.variants, cfg.num_samples, cfg.horizon,
+                                         task.substeps, **options)
         self.nu = model.nu
         limited = model.actuator_ctrllimited.astype(bool)
         self.low = jnp.asarray(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf))

@@ -47,15 +47,8 @@ def resolve_engine(name: str) -> str:
     return name
 
 
-def make_engine(
-    name: str,
-    variants: Sequence[mujoco.MjModel],
-    num_samples: int,
-    horizon: int,
-    substeps: int = 1,
-    **options: Any,
-) -> Engine:
-    """Build the engine called ``name`` (``auto``, ``mujoco``, ``mjx`` or ``warp``)."""
+def engine_class(name: str) -> type[Engine]:
+    """The class of the engine called ``name`` (``auto`` resolved), imported on demand."""
     concrete = resolve_engine(name)
     module_name, class_name = ENGINES[concrete]
     try:
@@ -65,8 +58,19 @@ def make_engine(
             f"engine {concrete!r} needs a package that is not installed ({err.name}); "
             f"for 'warp' install the gpu extra: pip install 'mppi_gym[gpu]'"
         ) from err
-    cls = getattr(module, class_name)
-    return cls(variants, num_samples, horizon, substeps, **options)
+    return getattr(module, class_name)
+
+
+def make_engine(
+    name: str,
+    variants: Sequence[mujoco.MjModel],
+    num_samples: int,
+    horizon: int,
+    substeps: int = 1,
+    **options: Any,
+) -> Engine:
+    """Build the engine called ``name`` (``auto``, ``mujoco``, ``mjx`` or ``warp``)."""
+    return engine_class(name)(variants, num_samples, horizon, substeps, **options)
 
 
 __all__ = [
@@ -77,6 +81,7 @@ __all__ = [
     "SensorLayout",
     "State",
     "Trajectory",
+    "engine_class",
     "make_engine",
     "resolve_engine",
 ]

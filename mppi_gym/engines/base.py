@@ -93,6 +93,8 @@ class Engine(abc.ABC):
     """
 
     name: ClassVar[str]
+    # Whether variants may differ in mesh geometry (MuJoCo Warp shares meshes between worlds).
+    varies_meshes: ClassVar[bool] = True
 
     def __init__(
         self,

@@ -414,6 +414,7 @@ class WarpEngine(Engine):
     """
 
     name = "warp"
+    varies_meshes = False
 
     def __init__(
         self,

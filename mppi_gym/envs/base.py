@@ -115,25 +115,25 @@ class Task(abc.ABC):
 
     # ------------------------------------------------------------------ model
 
-    def planner_randomization(self, engine: str) -> Randomization:
-        """The ranges the planner's variants for ``engine`` are drawn from.
+    def planner_randomization(self, varies_meshes: bool = True) -> Randomization:
+        """The ranges the planner's variants are drawn from, for an engine that can
+        (``varies_meshes``) or cannot vary mesh geometry between rollouts
+        (:attr:`Engine.varies_meshes`; MuJoCo Warp shares meshes between worlds).
 
-        The task's :attr:`randomization`, except on ``warp``: MuJoCo Warp shares mesh geometry
-        between all worlds, so there mesh geoms keep their nominal size (a warning says which);
-        masses, friction and primitive sizes still vary per rollout.
+        The task's :attr:`randomization`; without ``varies_meshes`` mesh geoms keep their
+        nominal size (a warning says which) while masses, friction and primitive sizes vary.
         """
         rnd = self.randomization
-        if engine != "warp" or not rnd.geom_size:
+        if varies_meshes or not rnd.geom_size:
             return rnd
-        model = self.planner_spec().compile()
-        meshes = [g for g in rnd.geom_size
-                  if model.geom(g).type == mujoco.mjtGeom.mjGEOM_MESH]
+        spec = self.planner_spec()
+        meshes = [g for g in rnd.geom_size if spec.geom(g).type == mujoco.mjtGeom.mjGEOM_MESH]
         if not meshes:
             return rnd
         warnings.warn(
-            f"{type(self).__name__} on warp: the planner's variants keep the nominal size of "
-            f"mesh geoms {meshes} (MuJoCo Warp shares mesh geometry between worlds); their "
-            "masses and friction still vary", UserWarning, stacklevel=3)
+            f"{type(self).__name__}: this engine shares mesh geometry between rollouts, so the "
+            f"planner's variants keep the nominal size of mesh geoms {meshes}; their masses "
+            "and friction still vary", UserWarning, stacklevel=3)
         sizes = {g: v for g, v in rnd.geom_size.items() if g not in meshes}
         return dataclasses.replace(rnd, geom_size=sizes)
 
