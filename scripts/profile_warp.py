@@ -50,16 +50,17 @@ import mujoco_warp as mjw
 import numpy as np
 import warp as wp
 
+from mppi_gym.agents.mppi import planner_variants
 from mppi_gym.engines.base import State, apply_options
 from mppi_gym.engines.warp import WarpEngine
 from mppi_gym.envs import task_for_id
-from mppi_gym.randomization import make_variants
+from mppi_gym.evaluation import machine_info
 
 # Variant keys that set the engine rather than the model (over the task's own engine_options):
 # buffer sizes, MuJoCo Warp's conditional graph nodes for the solver loop, and whether substeps
 # that are not recorded skip the sensors.
-ENGINE_KEYS = ("graph_conditional", "sensor_skip", "nconmax", "njmax", "iterations",
-               "ls_iterations")
+COUNT_KEYS = ("nconmax", "njmax", "iterations", "ls_iterations")  # engine arguments, ints
+ENGINE_KEYS = ("graph_conditional", "sensor_skip", *COUNT_KEYS)
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
@@ -77,16 +78,14 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def planner_models(env_id: str, fields: dict[str, Any]) -> tuple[list[mujoco.MjModel], Any]:
-    """The agent's variants of ``env_id`` (task planner spec and options), then ``fields``."""
+    """The agent's variants of ``env_id`` (``planner_variants`` for warp), then ``fields``."""
     task = task_for_id(env_id)
-    cfg = task.mppi
-    spec = task.planner_spec()
     options = dict(fields)
-    if "fusestatic" in options:
-        spec.compiler.fusestatic = options.pop("fusestatic") not in ("0", "false")
-    variants = make_variants(spec, task.randomization, cfg.num_variants, cfg.seed)
+    if "fusestatic" in options:  # this task instance only
+        task.planner_compiler = {**task.planner_compiler,
+                                 "fusestatic": options.pop("fusestatic") not in ("0", "false")}
+    variants, _ = planner_variants(task, task.mppi, WarpEngine.varies_meshes)
     for m in variants:
-        apply_options(m, task.planner_options)
         for key, value in options.items():
             if key in ("disable", "enable"):
                 for flag in value.split("+"):
@@ -212,7 +211,7 @@ def profile_variant(env_id: str, fields: dict[str, Any], k: int, device: str | N
     cfg = task.mppi
     t0 = time.perf_counter()
     engine_kwargs = dict(task.engine_options.get("warp", {}))
-    engine_kwargs.update({f: int(fields[f]) for f in ENGINE_KEYS[2:] if f in fields})
+    engine_kwargs.update({f: int(fields[f]) for f in COUNT_KEYS if f in fields})
     if "graph_conditional" in fields:
         engine_kwargs["graph_conditional"] = fields["graph_conditional"] not in ("0", "")
     engine = WarpEngine(variants, k, cfg.horizon, task.substeps, device=device, **engine_kwargs)
@@ -304,16 +303,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     doc: dict[str, Any] = {
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "command": shlex.join([sys.executable, *sys.argv]),
-        "env": args.env, "k": args.k, "variants": {},
+        "machine": machine_info(), "env": args.env, "k": args.k, "variants": {},
     }
-    try:
-        import subprocess
-
-        doc["card"] = subprocess.run(
-            ["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
-            capture_output=True, text=True, check=False).stdout.strip()
-    except OSError:
-        doc["card"] = None
 
     def write() -> None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -22,12 +22,13 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from mppi_gym.agents.sampling import NoiseKind, sample_noise
 from mppi_gym.engines import Engine, State, Trajectory, engine_class, resolve_engine
 from mppi_gym.engines.base import apply_options
-from mppi_gym.randomization import make_variants
+from mppi_gym.randomization import Randomization, make_variants
 
 if TYPE_CHECKING:
     from mppi_gym.envs.base import Task
@@ -208,6 +209,19 @@ class _Slot:
     beta: jax.Array  # () inverse temperature for the next call
 
 
+def planner_variants(task: Task, config: MPPIConfig, varies_meshes: bool = True
+                     ) -> tuple[list[mujoco.MjModel], Randomization]:
+    """The planner's ``config.num_variants`` model copies of ``task`` and the ranges they were
+    drawn from: the task's planner spec, randomization (for an engine that can or cannot vary
+    meshes) and planner options."""
+    randomization = task.planner_randomization(varies_meshes)
+    variants = make_variants(task.planner_spec(), randomization, config.num_variants,
+                             config.seed)
+    for variant in variants:
+        apply_options(variant, task.planner_options)
+    return variants, randomization
+
+
 class MPPIAgent:
     """MPPI on a batched, domain-randomized copy of a task's MuJoCo model.
 
@@ -237,12 +251,9 @@ class MPPIAgent:
         self.config = config if config is not None else task.mppi
         cfg = self.config
         self.engine_name = resolve_engine(engine)
-        spec = task.planner_spec()
         engine_cls = engine_class(self.engine_name)
-        self.randomization = task.planner_randomization(engine_cls.varies_meshes)
-        self.variants = make_variants(spec, self.randomization, cfg.num_variants, cfg.seed)
-        for variant in self.variants:
-            apply_options(variant, task.planner_options)
+        self.variants, self.randomization = planner_variants(task, cfg,
+                                                             engine_cls.varies_meshes)
         model = self.variants[0]
         options = {**task.engine_options.get(self.engine_name, {}), **engine_options}
         self.engine: Engine = engine_cls(self.variants, cfg.num_samples, cfg.horizon,
