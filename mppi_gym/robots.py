@@ -477,29 +477,24 @@ def _add_joint_actuator(
     effort = _effort(joint)
     if actuation == "torque":
         act.set_to_motor()
-        if effort is None:
-            warnings.warn(
-                f"joint {joint.name!r} of {str(urdf)!r} has no <limit effort>: its motor is "
-                f"unbounded",
-                stacklevel=3,
-            )
-        else:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = [-effort, effort]
+        _bound_ctrl(act, effort, f"joint {joint.name!r} of {str(urdf)!r} has no <limit effort>: "
+                    "its motor is unbounded")
         return
     act.set_to_velocity(kv=gains[joint.name])
-    if velocity is None:
-        warnings.warn(
-            f"joint {joint.name!r} of {str(urdf)!r} has no <limit velocity>: its command is "
-            f"unbounded",
-            stacklevel=3,
-        )
-    else:
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-velocity, velocity]
+    _bound_ctrl(act, velocity, f"joint {joint.name!r} of {str(urdf)!r} has no <limit "
+                "velocity>: its command is unbounded")
     if effort is not None:
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-effort, effort]
+
+
+def _bound_ctrl(act: mujoco.MjsActuator, bound: float | None, missing: str) -> None:
+    """Limit ``act``'s control to +-``bound``; without a bound, warn with ``missing``."""
+    if bound is None:
+        warnings.warn(missing, stacklevel=4)
+        return
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.ctrlrange = [-bound, bound]
 
 
 def _effort(joint: mujoco.MjsJoint) -> float | None:
