@@ -307,16 +307,17 @@ def _statics(host: Any) -> list[tuple[str, Any]]:
 @wp.kernel
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
 def _set_state_kernel(
-    qpos0: wp.array[float],
-    qvel0: wp.array[float],
+    state0: wp.array[float],
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
 ):
+    # state0 = [qpos (nq), qvel (nv)]
     world = wp.tid()
-    for i in range(qpos0.shape[0]):
-        qpos[world, i] = qpos0[i]
-    for i in range(qvel0.shape[0]):
-        qvel[world, i] = qvel0[i]
+    nq = qpos.shape[1]
+    for i in range(nq):
+        qpos[world, i] = state0[i]
+    for i in range(qvel.shape[1]):
+        qvel[world, i] = state0[nq + i]
 
 
 @wp.kernel
@@ -465,8 +466,7 @@ class WarpEngine(Engine):
             self.naconmax = int(self._wdata.naconmax)
             self._write_static_geom_poses()
             self._reset_mask = wp.ones(k, dtype=bool)
-            self._qpos0 = wp.zeros(m.nq, dtype=float)
-            self._qvel0 = wp.zeros(m.nv, dtype=float)
+            self._state0 = wp.zeros(m.nq + m.nv, dtype=float)
             self._controls = wp.zeros((k, t, m.nu), dtype=float)
             self._qpos_out = wp.zeros((k, t, m.nq), dtype=float)
             self._qvel_out = wp.zeros((k, t, m.nv), dtype=float)
@@ -530,12 +530,9 @@ class WarpEngine(Engine):
         """Launch one whole rollout: reset, start state, T x (controls, substeps, record)."""
         m, d = self._wmodel, self._wdata
         k, nu = self.num_samples, self.model.nu
-        nq = self.model.nq
-        wp.copy(self._qpos0, self._state_host, 0, 0, nq)
-        wp.copy(self._qvel0, self._state_host, 0, nq, self.model.nv)
+        wp.copy(self._state0, self._state_host)
         mjw.reset_data(m, d, reset=self._reset_mask)
-        wp.launch(_set_state_kernel, dim=k, inputs=[self._qpos0, self._qvel0],
-                  outputs=[d.qpos, d.qvel])
+        wp.launch(_set_state_kernel, dim=k, inputs=[self._state0], outputs=[d.qpos, d.qvel])
         self._peak.zero_()
         for t in range(self.horizon):
             if nu > 0:
@@ -605,28 +602,26 @@ class WarpEngine(Engine):
             # Only Warp's stream: work JAX has queued on its own streams need not finish here.
             wp.synchronize_stream(self.device)
         self._check_overflow()
-        if self._views is not None:
-            return self._views
-        return Trajectory(
-            qpos=self._to_jax(self._qpos_out),
-            qvel=self._to_jax(self._qvel_out),
-            sensordata=self._to_jax(self._sens_out),
-            layout=self.layout,
-        )
+        return self._views if self._views is not None else self._import_outputs()
+
+    def _import_outputs(self) -> Trajectory:
+        """The output buffers as JAX arrays (DLPack)."""
+        return Trajectory(qpos=self._to_jax(self._qpos_out), qvel=self._to_jax(self._qvel_out),
+                          sensordata=self._to_jax(self._sens_out), layout=self.layout)
 
     def _shared_views(self) -> Trajectory | None:
-        """JAX views of the output buffers made once, if they really share the memory.
+        """The imported outputs, to serve every rollout, if they really share the memory.
 
-        A DLPack import costs host time on every call; the buffers never move, so one set of
-        views serves every rollout. Where an import copies (possible on Warp's
-        CPU device), a cached view would go stale, so rollouts import afresh instead.
+        A DLPack import costs host time on every call, and the buffers never move. Where an
+        import copies (possible on Warp's CPU device) a kept view would go stale, so then
+        (None) every rollout imports afresh.
         """
-        outs = (self._qpos_out, self._qvel_out, self._sens_out)
-        views = [self._to_jax(a) for a in outs]
-        for arr, view in zip(outs, views, strict=True):
-            if arr.size and view.unsafe_buffer_pointer() != arr.ptr:
-                return None
-        return Trajectory(qpos=views[0], qvel=views[1], sensordata=views[2], layout=self.layout)
+        views = self._import_outputs()
+        pairs = ((self._qpos_out, views.qpos), (self._qvel_out, views.qvel),
+                 (self._sens_out, views.sensordata))
+        if any(arr.size and view.unsafe_buffer_pointer() != arr.ptr for arr, view in pairs):
+            return None
+        return views
 
     def _load_controls(self, controls: Any) -> None:
         """Copy (K, T, nu) controls into the device buffer the graph reads."""
