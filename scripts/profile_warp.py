@@ -15,7 +15,8 @@ measures, for the planner copy the agent would build (``MPPIAgent``'s variants a
    overflow check) and the bare graph replay for planner-option variants given on the command
    line as ``name:field=value,field=value`` (MjOption fields, ``disable=<flag>`` /
    ``enable=<flag>`` for mjDSBL_/mjENBL_ names, ``fusestatic=1``, and the engine's
-   ``graph_conditional=0`` and ``sensor_skip=0``), with the solver's iteration statistics.
+   ``graph_conditional=0``, ``fused_tree=0`` and ``sensor_skip=0``), with the solver's
+   iteration statistics.
 
 Example (on the GPU machine)::
 
@@ -35,6 +36,7 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 import argparse
 import collections
+import contextlib
 import datetime
 import json
 import shlex
@@ -51,6 +53,7 @@ import numpy as np
 import warp as wp
 
 from mppi_gym.agents.mppi import planner_variants
+from mppi_gym.engines import warp_tree
 from mppi_gym.engines.base import State, apply_options
 from mppi_gym.engines.warp import WarpEngine
 from mppi_gym.envs import task_for_id
@@ -60,7 +63,8 @@ from mppi_gym.evaluation import machine_info
 # buffer sizes, MuJoCo Warp's conditional graph nodes for the solver loop, and whether substeps
 # that are not recorded skip the sensors.
 COUNT_KEYS = ("nconmax", "njmax", "iterations", "ls_iterations")  # engine arguments, ints
-ENGINE_KEYS = ("graph_conditional", "sensor_skip", *COUNT_KEYS)
+FLAG_KEYS = ("graph_conditional", "fused_tree")  # engine arguments, 0 or 1
+ENGINE_KEYS = (*FLAG_KEYS, "sensor_skip", *COUNT_KEYS)
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
@@ -170,10 +174,15 @@ def stage_functions(m: Any, d: Any) -> dict[str, Callable[[], None]]:
     }
 
 
+def tree_passes(engine: WarpEngine) -> Any:
+    """The engine's choice of tree passes, for stepping its model outside its rollout."""
+    return warp_tree.fused_tree_passes() if engine.fused_tree else contextlib.nullcontext()
+
+
 def profile_stages(engine: WarpEngine, repeats: int) -> dict[str, float]:
     m, d, dev = engine._wmodel, engine._wdata, engine.device
     out: dict[str, float] = {}
-    with wp.ScopedDevice(dev):
+    with wp.ScopedDevice(dev), tree_passes(engine):
         for name, fn in stage_functions(m, d).items():
             graph = graph_of(fn, dev)
             out[name] = median_us(lambda g=graph: wp.capture_launch(g), repeats,
@@ -184,7 +193,7 @@ def profile_stages(engine: WarpEngine, repeats: int) -> dict[str, float]:
 def profile_kernels(engine: WarpEngine) -> dict[str, Any]:
     """GPU time of each kernel of one eager step (CUDA activity timing)."""
     m, d, dev = engine._wmodel, engine._wdata, engine.device
-    with wp.ScopedDevice(dev):
+    with wp.ScopedDevice(dev), tree_passes(engine):
         mjw.step(m, d)
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)
         t0 = time.perf_counter()
@@ -212,8 +221,7 @@ def profile_variant(env_id: str, fields: dict[str, Any], k: int, device: str | N
     t0 = time.perf_counter()
     engine_kwargs = dict(task.engine_options.get("warp", {}))
     engine_kwargs.update({f: int(fields[f]) for f in COUNT_KEYS if f in fields})
-    if "graph_conditional" in fields:
-        engine_kwargs["graph_conditional"] = fields["graph_conditional"] not in ("0", "")
+    engine_kwargs.update({f: fields[f] not in ("0", "") for f in FLAG_KEYS if f in fields})
     engine = WarpEngine(variants, k, cfg.horizon, task.substeps, device=device, **engine_kwargs)
     if "sensor_skip" in fields:
         engine._skip_unrecorded_sensors = fields["sensor_skip"] not in ("0", "")

@@ -22,6 +22,7 @@ worlds are read back and an overflow raises :class:`WarpOverflowError`, never wr
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import typing
@@ -46,6 +47,8 @@ try:
     import mujoco_warp as mjw
     import warp as wp
     from mujoco_warp._src import types as mjw_types
+
+    from mppi_gym.engines import warp_tree
 except ImportError as _err:  # the gpu extra is optional; say how to get it
     raise ImportError(
         "the 'warp' engine needs warp-lang and mujoco-warp, which are not installed "
@@ -408,6 +411,9 @@ class WarpEngine(Engine):
             False always runs ``iterations`` iterations. With thousands of worlds one of them
             nearly always needs the most iterations, so a small fixed count is faster than a
             large cap with early exit. Default None: MuJoCo Warp's choice.
+        fused_tree: True (default) runs each of the physics step's three backward passes over
+            the kinematic tree as one kernel (:mod:`mppi_gym.engines.warp_tree`) instead of one
+            per tree level; the same sums in MuJoCo C's order. False: MuJoCo Warp's own passes.
 
     Outputs are float32 JAX arrays on the engine's device, views of the engine's buffers (no
     copy) that the next :meth:`rollout` overwrites. :attr:`usage` tells how full the contact and
@@ -429,6 +435,7 @@ class WarpEngine(Engine):
         iterations: int | None = None,
         ls_iterations: int | None = None,
         graph_conditional: bool | None = None,
+        fused_tree: bool = True,
     ) -> None:
         super().__init__(variants, num_samples, horizon, substeps)
         for label, value in (("nconmax", nconmax), ("njmax", njmax)):
@@ -437,6 +444,11 @@ class WarpEngine(Engine):
         if graph_conditional is not None and not isinstance(graph_conditional, bool):
             raise ValueError(f"graph_conditional must be True, False or None, got "
                              f"{graph_conditional!r}")
+        if not isinstance(fused_tree, bool):
+            raise ValueError(f"fused_tree must be True or False, got {fused_tree!r}")
+        if fused_tree:
+            warp_tree.check_supported()
+        self.fused_tree = fused_tree
         self.device = _resolve_device(device)
         self._graph_conditional = graph_conditional
         self._host_variants = solver_copies(self.variants, iterations, ls_iterations)
@@ -528,6 +540,11 @@ class WarpEngine(Engine):
 
     def _run_horizon(self) -> None:
         """Launch one whole rollout: reset, start state, T x (controls, substeps, record)."""
+        passes = warp_tree.fused_tree_passes() if self.fused_tree else contextlib.nullcontext()
+        with passes:
+            self._launch_horizon()
+
+    def _launch_horizon(self) -> None:
         m, d = self._wmodel, self._wdata
         k, nu = self.num_samples, self.model.nu
         wp.copy(self._state0, self._state_host)
