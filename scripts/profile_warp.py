@@ -36,7 +36,6 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 import argparse
 import collections
-import contextlib
 import datetime
 import json
 import shlex
@@ -53,7 +52,6 @@ import numpy as np
 import warp as wp
 
 from mppi_gym.agents.mppi import planner_variants
-from mppi_gym.engines import warp_tree
 from mppi_gym.engines.base import State, apply_options
 from mppi_gym.engines.warp import WarpEngine
 from mppi_gym.envs import task_for_id
@@ -174,15 +172,10 @@ def stage_functions(m: Any, d: Any) -> dict[str, Callable[[], None]]:
     }
 
 
-def tree_passes(engine: WarpEngine) -> Any:
-    """The engine's choice of tree passes, for stepping its model outside its rollout."""
-    return warp_tree.fused_tree_passes() if engine.fused_tree else contextlib.nullcontext()
-
-
 def profile_stages(engine: WarpEngine, repeats: int) -> dict[str, float]:
     m, d, dev = engine._wmodel, engine._wdata, engine.device
     out: dict[str, float] = {}
-    with wp.ScopedDevice(dev), tree_passes(engine):
+    with wp.ScopedDevice(dev), engine.tree_passes():
         for name, fn in stage_functions(m, d).items():
             graph = graph_of(fn, dev)
             out[name] = median_us(lambda g=graph: wp.capture_launch(g), repeats,
@@ -193,7 +186,7 @@ def profile_stages(engine: WarpEngine, repeats: int) -> dict[str, float]:
 def profile_kernels(engine: WarpEngine) -> dict[str, Any]:
     """GPU time of each kernel of one eager step (CUDA activity timing)."""
     m, d, dev = engine._wmodel, engine._wdata, engine.device
-    with wp.ScopedDevice(dev), tree_passes(engine):
+    with wp.ScopedDevice(dev), engine.tree_passes():
         mjw.step(m, d)
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)
         t0 = time.perf_counter()

@@ -270,6 +270,8 @@ class MPPIAgent:
         self._update = jax.jit(self._update_fn)
         self._plans: dict[int, _Slot] = {}
         self._scene: np.ndarray | None = None
+        # The goal on the device, uploaded again only when the observation's goal changes.
+        self._goal: tuple[np.ndarray, jax.Array] | None = None
         self.last: PlanDiagnostics | None = None
 
     # ------------------------------------------------------------------ setup
@@ -348,8 +350,9 @@ class MPPIAgent:
             self._scene = parts.scene.copy()
         current = self._plans.get(slot) or self._initial_slot()
         traj = self.engine.rollout(State(parts.qpos, parts.qvel), current.controls)
-        out = self._update(traj, current.controls, jnp.asarray(parts.goal), current.beta,
-                           self._noise)
+        if self._goal is None or not np.array_equal(parts.goal, self._goal[0]):
+            self._goal = (parts.goal.copy(), jnp.asarray(parts.goal))
+        out = self._update(traj, current.controls, self._goal[1], current.beta, self._noise)
         # Only the action and the scalars cross to the host, packed into one transfer; V' and
         # beta stay on the device.
         host = np.asarray(jax.device_get(out["host"]), dtype=np.float64)

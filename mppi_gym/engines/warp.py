@@ -413,7 +413,7 @@ class WarpEngine(Engine):
             large cap with early exit. Default None: MuJoCo Warp's choice.
         fused_tree: True (default) runs each of the physics step's three backward passes over
             the kinematic tree as one kernel (:mod:`mppi_gym.engines.warp_tree`) instead of one
-            per tree level; the same sums in MuJoCo C's order. False: MuJoCo Warp's own passes.
+            per tree level; the same sums. False: MuJoCo Warp's own passes.
 
     Outputs are float32 JAX arrays on the engine's device, views of the engine's buffers (no
     copy) that the next :meth:`rollout` overwrites. :attr:`usage` tells how full the contact and
@@ -484,6 +484,8 @@ class WarpEngine(Engine):
             self._qvel_out = wp.zeros((k, t, m.nv), dtype=float)
             self._sens_out = wp.zeros((k, t, m.nsensordata), dtype=float)
             self._peak = wp.zeros(6, dtype=int)
+            # The fused RNE pass's buffer, allocated before the capture that will use it.
+            self._cfrc_scratch = wp.empty_like(self._wdata.cfrc_int) if fused_tree else None
         # Host ends of the graph's copies: the start state in, the buffer peaks out. Pinned, so
         # the copies are nodes of the graph itself and a rollout makes one launch and one sync.
         self._peak_host = wp.zeros(6, dtype=int, device="cpu", pinned=self.device.is_cuda)
@@ -540,9 +542,14 @@ class WarpEngine(Engine):
 
     def _run_horizon(self) -> None:
         """Launch one whole rollout: reset, start state, T x (controls, substeps, record)."""
-        passes = warp_tree.fused_tree_passes() if self.fused_tree else contextlib.nullcontext()
-        with passes:
+        with self.tree_passes():
             self._launch_horizon()
+
+    def tree_passes(self) -> typing.ContextManager[None]:
+        """The context the engine steps its model in: MuJoCo Warp's tree passes or fused ones."""
+        if not self.fused_tree:
+            return contextlib.nullcontext()
+        return warp_tree.fused_tree_passes(self._cfrc_scratch)
 
     def _launch_horizon(self) -> None:
         m, d = self._wmodel, self._wdata

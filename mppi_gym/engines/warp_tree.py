@@ -7,10 +7,16 @@ as one kernel launch per tree level (all worlds, all bodies of that level). With
 that is 8 launches per pass, 24 per physics step, and on a GPU each launch costs its latency
 (~5-10 us) however little it computes: about a quarter of a Panda push step.
 
-Here each pass is one launch with one thread per world, walking the bodies from the last to the
-first. MuJoCo orders bodies so that every parent precedes its children (``parentid[b] < b``), so
-when body b adds itself to its parent all of b's children have already added theirs: the same
-order as MuJoCo C's ``mj_comPos``, ``mj_crb`` and ``mj_rne``, and deterministic (no atomics).
+Here each pass is one launch with one thread per (world, body), which adds the body's own value
+to each of its ancestors with atomic adds: a sum over a subtree is the same whichever order its
+terms arrive in, so no level has to wait for the one below. The tree is walked through
+``body_parentid`` (at most the tree's depth per thread). Like MuJoCo Warp's own passes (without
+its deterministic mode) the order of the float additions varies from run to run.
+
+A first version walked each world's bodies leaves-first in one thread per world (MuJoCo C's order,
+no atomics); on an H100 it made the Panda push step slower than MuJoCo Warp's per-level kernels
+(graph replay 10.32 vs 9.83 ms for 16 steps at K = 1024, benchmarks/NOTES.md): one thread per
+world chains every memory access of the pass.
 
 :func:`fused_tree_passes` installs these passes into MuJoCo Warp's ``smooth`` module for the
 duration of a ``with`` block (the engine wraps its rollout, so a captured CUDA graph holds the
@@ -33,7 +39,8 @@ from mujoco_warp._src.types import vec10
 __all__ = ["check_supported", "fused_tree_passes"]
 
 # What the replacements call (MuJoCo Warp's own kernels) and what they replace.
-_USED = ("_cinert", "_cdof", "_M", "com_pos", "crb", "_rne_cfrc_backward")
+_USED = ("_subtree_com_init", "_subtree_div", "_cinert", "_cdof", "_M", "com_pos", "crb",
+         "_rne_cfrc_backward")
 
 
 def check_supported() -> None:
@@ -48,69 +55,71 @@ def check_supported() -> None:
 
 @wp.kernel(module="unique", enable_backward=False)
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _subtree_com_serial(
+def _subtree_com_to_ancestors(
     body_parentid: wp.array[int],
     body_mass: wp.array2d[float],
-    body_subtreemass: wp.array2d[float],
     xipos: wp.array2d[wp.vec3],
     subtree_com: wp.array2d[wp.vec3],
 ):
-    """subtree_com[w, b] = mass-weighted mean of xipos over b's subtree; one thread per world."""
-    worldid = wp.tid()
-    nbody = xipos.shape[1]
-    vm = worldid % body_mass.shape[0]
-    vs = worldid % body_subtreemass.shape[0]
-    for b in range(nbody):
-        subtree_com[worldid, b] = xipos[worldid, b] * body_mass[vm, b]
-    for i in range(nbody - 1):
-        b = nbody - 1 - i
-        pid = body_parentid[b]
-        subtree_com[worldid, pid] = subtree_com[worldid, pid] + subtree_com[worldid, b]
-    for b in range(nbody):
-        mass = body_subtreemass[vs, b]
-        if mass != 0.0:
-            subtree_com[worldid, b] = subtree_com[worldid, b] / mass
+    """Add body b's mass-weighted position to every ancestor's sum, the world body included."""
+    worldid, b = wp.tid()
+    if b == 0:
+        return
+    value = xipos[worldid, b] * body_mass[worldid % body_mass.shape[0], b]
+    a = body_parentid[b]
+    while True:
+        wp.atomic_add(subtree_com, worldid, a, value)
+        if a == 0:
+            break
+        a = body_parentid[a]
 
 
 @wp.kernel(module="unique", enable_backward=False)
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _crb_serial(
+def _crb_to_ancestors(
     body_parentid: wp.array[int],
     cinert: wp.array2d[vec10],
     crb: wp.array2d[vec10],
 ):
-    """crb[w, b] = sum of cinert over b's subtree, the world body's children left as roots."""
-    worldid = wp.tid()
-    nbody = cinert.shape[1]
-    for b in range(nbody):
-        crb[worldid, b] = cinert[worldid, b]
-    for i in range(nbody - 1):
-        b = nbody - 1 - i
-        pid = body_parentid[b]
-        if pid != 0:
-            crb[worldid, pid] = crb[worldid, pid] + crb[worldid, b]
+    """Add body b's inertia to every ancestor below the world body (each tree is its own)."""
+    worldid, b = wp.tid()
+    if b == 0:
+        return
+    value = cinert[worldid, b]
+    a = body_parentid[b]
+    while a != 0:
+        wp.atomic_add(crb, worldid, a, value)
+        a = body_parentid[a]
 
 
 @wp.kernel(module="unique", enable_backward=False)
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _cfrc_backward_serial(
+def _cfrc_to_ancestors(
     body_parentid: wp.array[int],
+    cfrc_body: wp.array2d[wp.spatial_vector],
     cfrc_int: wp.array2d[wp.spatial_vector],
 ):
-    """cfrc_int[w, b] += the internal forces of b's children, leaves first."""
-    worldid = wp.tid()
-    nbody = cfrc_int.shape[1]
-    for i in range(nbody - 1):
-        b = nbody - 1 - i
-        pid = body_parentid[b]
-        cfrc_int[worldid, pid] = cfrc_int[worldid, pid] + cfrc_int[worldid, b]
+    """Add body b's own force to every ancestor's internal force, the world body included."""
+    worldid, b = wp.tid()
+    if b == 0:
+        return
+    value = cfrc_body[worldid, b]
+    a = body_parentid[b]
+    while True:
+        wp.atomic_add(cfrc_int, worldid, a, value)
+        if a == 0:
+            break
+        a = body_parentid[a]
 
 
 def com_pos(m: Any, d: Any) -> None:
-    """MuJoCo Warp's ``smooth.com_pos`` with its init, per-level and divide kernels as one."""
-    wp.launch(_subtree_com_serial, dim=d.nworld,
-              inputs=[m.body_parentid, m.body_mass, m.body_subtreemass, d.xipos],
+    """MuJoCo Warp's ``smooth.com_pos`` with its per-level kernels as one."""
+    wp.launch(smooth._subtree_com_init, dim=(d.nworld, m.nbody), inputs=[m.body_mass, d.xipos],
               outputs=[d.subtree_com])
+    wp.launch(_subtree_com_to_ancestors, dim=(d.nworld, m.nbody),
+              inputs=[m.body_parentid, m.body_mass, d.xipos], outputs=[d.subtree_com])
+    wp.launch(smooth._subtree_div, dim=(d.nworld, m.nbody),
+              inputs=[m.body_subtreemass, d.subtree_com], outputs=[d.subtree_com])
     wp.launch(smooth._cinert, dim=(d.nworld, m.nbody),
               inputs=[m.body_rootid, m.body_mass, m.body_inertia, d.xipos, d.ximat,
                       d.subtree_com],
@@ -122,8 +131,10 @@ def com_pos(m: Any, d: Any) -> None:
 
 
 def crb(m: Any, d: Any) -> None:
-    """MuJoCo Warp's ``smooth.crb`` with its copy and per-level kernels as one."""
-    wp.launch(_crb_serial, dim=d.nworld, inputs=[m.body_parentid, d.cinert], outputs=[d.crb])
+    """MuJoCo Warp's ``smooth.crb`` with its per-level kernels as one."""
+    wp.copy(d.crb, d.cinert)
+    wp.launch(_crb_to_ancestors, dim=(d.nworld, m.nbody), inputs=[m.body_parentid, d.cinert],
+              outputs=[d.crb])
     d.M.zero_()
     wp.launch(smooth._M, dim=(d.nworld, m.nv),
               inputs=[m.dof_bodyid, m.dof_parentid, m.dof_armature, m.M_rownnz, m.M_rowadr,
@@ -131,25 +142,36 @@ def crb(m: Any, d: Any) -> None:
               outputs=[d.M])
 
 
-def rne_cfrc_backward(m: Any, d: Any) -> None:
-    """MuJoCo Warp's ``smooth._rne_cfrc_backward`` (used by rne and rne_postconstraint)."""
-    wp.launch(_cfrc_backward_serial, dim=d.nworld, inputs=[m.body_parentid],
+def rne_cfrc_backward(m: Any, d: Any, own: Any = None) -> None:
+    """MuJoCo Warp's ``smooth._rne_cfrc_backward`` (used by rne and rne_postconstraint).
+
+    ``own``: a (nworld, nbody) spatial-vector buffer for each body's own force, read while the
+    sums are built in ``cfrc_int``; None allocates one (not inside a CUDA graph capture).
+    """
+    if own is None:
+        own = wp.empty_like(d.cfrc_int)
+    wp.copy(own, d.cfrc_int)
+    wp.launch(_cfrc_to_ancestors, dim=(d.nworld, m.nbody), inputs=[m.body_parentid, own],
               outputs=[d.cfrc_int])
 
 
-_REPLACEMENTS = {"com_pos": com_pos, "crb": crb, "_rne_cfrc_backward": rne_cfrc_backward}
-
-
 @contextlib.contextmanager
-def fused_tree_passes() -> Iterator[None]:
+def fused_tree_passes(cfrc_scratch: Any = None) -> Iterator[None]:
     """Within the block, MuJoCo Warp's physics step runs the fused tree passes.
 
-    Not thread-safe: another thread stepping MuJoCo Warp meanwhile would get them too.
+    ``cfrc_scratch``: a buffer shaped like the stepped Data's ``cfrc_int``, which a block that a
+    CUDA graph captures must pass (allocate it before the capture); None allocates one per pass.
+    Not thread-safe: another thread stepping MuJoCo Warp meanwhile would get the passes too.
     """
     check_supported()
-    saved = {name: getattr(smooth, name) for name in _REPLACEMENTS}
+    replacements = {
+        "com_pos": com_pos,
+        "crb": crb,
+        "_rne_cfrc_backward": lambda m, d: rne_cfrc_backward(m, d, cfrc_scratch),
+    }
+    saved = {name: getattr(smooth, name) for name in replacements}
     try:
-        for name, fn in _REPLACEMENTS.items():
+        for name, fn in replacements.items():
             setattr(smooth, name, fn)
         yield
     finally:
