@@ -161,6 +161,20 @@ def test_outputs_are_zero_copy_views(engines):
     assert traj.qpos.unsafe_buffer_pointer() == warp_engine._qpos_out.ptr
 
 
+def test_each_rollout_returns_new_arrays(engines):
+    """The same buffers, but new jax.Arrays: JAX caches an array's host copy (np.asarray on a
+    GPU array copies once and keeps it), so a reused array would show the first rollout's
+    values forever after."""
+    warp_engine, _, variants = engines
+    state, controls = _start(variants[0]), _controls()
+    first = warp_engine.rollout(state, controls)
+    first_qpos = np.array(first.qpos)
+    second = warp_engine.rollout(state, controls[::-1].copy())
+    for name in ("qpos", "qvel", "sensordata"):
+        assert getattr(second, name) is not getattr(first, name), name
+    assert np.abs(np.asarray(second.qpos) - first_qpos).max() > 1e-3
+
+
 def test_jax_controls_and_set_fields(engines):
     jnp = pytest.importorskip("jax.numpy")
     model = _variants()[0]

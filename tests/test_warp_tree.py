@@ -107,9 +107,9 @@ def test_missing_internals_are_named(monkeypatch):
 
 
 def test_engine_rollout_matches_mujoco_with_fused_passes(model):
-    """The whole rollout with the fused passes (the engine's default) against MuJoCo C."""
+    """The whole rollout with the fused passes against MuJoCo C."""
     k, t = 2, 30
-    engine = make_engine("warp", [model], k, t, 2, device="cpu")
+    engine = make_engine("warp", [model], k, t, 2, device="cpu", fused_tree=True)
     reference = make_engine("mujoco", [model], k, t, 2, nthread=1)
     assert engine.fused_tree
     state = State(qpos=model.qpos0.copy(), qvel=np.zeros(model.nv))

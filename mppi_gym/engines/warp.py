@@ -411,9 +411,10 @@ class WarpEngine(Engine):
             False always runs ``iterations`` iterations. With thousands of worlds one of them
             nearly always needs the most iterations, so a small fixed count is faster than a
             large cap with early exit. Default None: MuJoCo Warp's choice.
-        fused_tree: True (default) runs each of the physics step's three backward passes over
-            the kinematic tree as one kernel (:mod:`mppi_gym.engines.warp_tree`) instead of one
-            per tree level; the same sums. False: MuJoCo Warp's own passes.
+        fused_tree: True runs each of the physics step's three backward passes over the
+            kinematic tree as one kernel (:mod:`mppi_gym.engines.warp_tree`) instead of one per
+            tree level; the same sums. Default False, MuJoCo Warp's own passes: the one fused
+            version timed on a GPU was slower (benchmarks/NOTES.md); this one is not yet timed.
 
     Outputs are float32 JAX arrays on the engine's device, views of the engine's buffers (no
     copy) that the next :meth:`rollout` overwrites. :attr:`usage` tells how full the contact and
@@ -435,7 +436,7 @@ class WarpEngine(Engine):
         iterations: int | None = None,
         ls_iterations: int | None = None,
         graph_conditional: bool | None = None,
-        fused_tree: bool = True,
+        fused_tree: bool = False,
     ) -> None:
         super().__init__(variants, num_samples, horizon, substeps)
         for label, value in (("nconmax", nconmax), ("njmax", njmax)):
@@ -493,7 +494,6 @@ class WarpEngine(Engine):
                                     pinned=self.device.is_cuda)
         self._state_host_np = self._state_host.numpy()  # a view: writes reach the pinned buffer
         self._capture()
-        self._views = self._shared_views()
 
     # -- construction -----------------------------------------------------------------------------
 
@@ -626,26 +626,15 @@ class WarpEngine(Engine):
             # Only Warp's stream: work JAX has queued on its own streams need not finish here.
             wp.synchronize_stream(self.device)
         self._check_overflow()
-        return self._views if self._views is not None else self._import_outputs()
+        # New JAX arrays over the same buffers on every call, never kept ones: JAX takes an
+        # array to be immutable and keeps the host copy np.asarray made of it, so a kept view
+        # would read the first rollout's values on the host forever after (seen on a GPU).
+        return self._import_outputs()
 
     def _import_outputs(self) -> Trajectory:
         """The output buffers as JAX arrays (DLPack)."""
         return Trajectory(qpos=self._to_jax(self._qpos_out), qvel=self._to_jax(self._qvel_out),
                           sensordata=self._to_jax(self._sens_out), layout=self.layout)
-
-    def _shared_views(self) -> Trajectory | None:
-        """The imported outputs, to serve every rollout, if they really share the memory.
-
-        A DLPack import costs host time on every call, and the buffers never move. Where an
-        import copies (possible on Warp's CPU device) a kept view would go stale, so then
-        (None) every rollout imports afresh.
-        """
-        views = self._import_outputs()
-        pairs = ((self._qpos_out, views.qpos), (self._qvel_out, views.qvel),
-                 (self._sens_out, views.sensordata))
-        if any(arr.size and view.unsafe_buffer_pointer() != arr.ptr for arr, view in pairs):
-            return None
-        return views
 
     def _load_controls(self, controls: Any) -> None:
         """Copy (K, T, nu) controls into the device buffer the graph reads."""
@@ -776,5 +765,4 @@ class WarpEngine(Engine):
         self._wmodel = None
         self._wdata = None
         self._controls = self._qpos_out = self._qvel_out = self._sens_out = None
-        self._views = None
         self._closed = True

@@ -4,8 +4,9 @@ MuJoCo Warp accumulates three quantities from the leaves of the kinematic tree t
 the subtree centres of mass (``com_pos``), the composite rigid-body inertias (``crb``) and the
 internal body forces of recursive Newton-Euler (``rne`` and ``rne_postconstraint``). It does each
 as one kernel launch per tree level (all worlds, all bodies of that level). With a 7-link arm
-that is 8 launches per pass, 24 per physics step, and on a GPU each launch costs its latency
-(~5-10 us) however little it computes: about a quarter of a Panda push step.
+that is 8 launches per pass, 24 of a Panda push step's ~125, each costing its launch latency
+however little it computes (5-10 us each when launched one by one on an H100, less inside a
+CUDA graph).
 
 Here each pass is one launch with one thread per (world, body), which adds the body's own value
 to each of its ancestors with atomic adds: a sum over a subtree is the same whichever order its
@@ -16,7 +17,10 @@ its deterministic mode) the order of the float additions varies from run to run.
 A first version walked each world's bodies leaves-first in one thread per world (MuJoCo C's order,
 no atomics); on an H100 it made the Panda push step slower than MuJoCo Warp's per-level kernels
 (graph replay 10.32 vs 9.83 ms for 16 steps at K = 1024, benchmarks/NOTES.md): one thread per
-world chains every memory access of the pass.
+world chains every memory access of the pass. This version is checked against MuJoCo Warp's
+passes and MuJoCo C on Warp's CPU device but not yet timed on a GPU, so the warp engine leaves it
+off unless asked (``fused_tree=True``); ``scripts/profile_warp.py --variant
+fused:fused_tree=1`` times it against the default in one run.
 
 :func:`fused_tree_passes` installs these passes into MuJoCo Warp's ``smooth`` module for the
 duration of a ``with`` block (the engine wraps its rollout, so a captured CUDA graph holds the
