@@ -1,0 +1,269 @@
+"""Brax PPO on the task's MJX copy, used like :class:`~mppi_gym.agents.MPPIAgent`.
+
+:class:`TaskBraxEnv` turns a registered task into a Brax environment: the world's model on MJX,
+``reward = -cost`` from the same :meth:`Task.cost_terms` that MPPI minimises and that the
+Gymnasium env reports, and the observation ``[qpos, qvel, goal, scene]`` of the Gymnasium env.
+A task's scene (obstacle layout) changes model fields, which the Gymnasium env samples in NumPy
+at every reset; here a bank of ``layouts`` episode starts is drawn once with the Gymnasium env's
+own sampler (seeds ``layout_seed + i``, far from the evaluation seeds 0, 1, ...), and every Brax
+reset picks one, with that layout's model fields written into the MJX model of that episode.
+
+:func:`train_ppo` runs ``brax.training.agents.ppo.train`` on it and returns a
+:class:`BraxPolicy`, whose ``act(obs)`` runs in the ordinary evaluation loop on the Gymnasium env
+(:func:`mppi_gym.evaluation.run_episodes`), on the same ids and seeds as MPPI. Brax comes with
+the ``brax`` extra and is imported only here.
+
+Episodes end at the Gymnasium env's time limit; early termination on success is not modelled
+(the cost near the goal is what the policy then keeps minimising).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import importlib
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from mppi_gym.engines.base import Trajectory
+
+try:
+    from brax.envs import base as envs_base
+except ImportError as _err:
+    raise ImportError(
+        f"Brax PPO needs brax, which is not installed ({_err.name} is missing): "
+        "pip install 'mppi_gym[brax]'", name=_err.name) from _err
+
+__all__ = ["BraxPolicy", "PPOConfig", "TaskBraxEnv", "train_ppo"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Brax PPO settings (``brax.training.agents.ppo.train`` arguments of the same names)."""
+
+    num_timesteps: int = 2_000_000
+    num_envs: int = 128
+    unroll_length: int = 20
+    batch_size: int = 128
+    num_minibatches: int = 8
+    num_updates_per_batch: int = 4
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-3
+    discounting: float = 0.97
+    reward_scaling: float = 1.0
+    normalize_observations: bool = True
+    policy_hidden_layer_sizes: tuple[int, ...] = (64, 64)
+    value_hidden_layer_sizes: tuple[int, ...] = (128, 128)
+    num_evals: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("num_timesteps", "num_envs", "unroll_length", "batch_size",
+                     "num_minibatches", "num_updates_per_batch", "num_evals"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"PPOConfig.{name} must be a positive int, got {value!r}")
+        if (self.batch_size * self.num_minibatches) % self.num_envs:
+            raise ValueError(
+                f"batch_size x num_minibatches ({self.batch_size} x {self.num_minibatches}) "
+                f"must be a multiple of num_envs ({self.num_envs}), as Brax PPO requires")
+
+
+def _to_ctrl(action: jax.Array, low: jax.Array, high: jax.Array) -> jax.Array:
+    """Brax's actions in [-1, 1] -> the Gymnasium env's action box [low, high]."""
+    return low + (jnp.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+
+
+class TaskBraxEnv(envs_base.Env):
+    """A registered task as a single (unbatched) Brax environment on MJX.
+
+    Args:
+        env_id: a registered ``mppi_gym/...`` id.
+        env_kwargs: ``gym.make`` keyword arguments (task options).
+        layouts: episode starts (state, goal, scene) drawn up front with the env's sampler.
+        layout_seed: the seed of the first of them.
+    """
+
+    def __init__(self, env_id: str, env_kwargs: Mapping[str, Any] | None = None,
+                 layouts: int = 256, layout_seed: int = 1_000_000) -> None:
+        if not isinstance(layouts, int) or layouts < 1:
+            raise ValueError(f"layouts must be a positive int, got {layouts!r}")
+        world: Any = gym.make(env_id, **dict(env_kwargs or {})).unwrapped
+        self.env_id = env_id
+        self.task = task = world.task
+        self.substeps = task.substeps
+        space = world.action_space
+        self._low, self._high = jnp.asarray(space.low), jnp.asarray(space.high)
+        starts, edits = [], []
+        for i in range(layouts):
+            obs, _ = world.reset(seed=layout_seed + i)
+            starts.append(obs)
+            edits.append(task.scene_edits(world.model, task.split_obs(obs).scene))
+        self._starts = jnp.asarray(np.stack(starts), dtype=jnp.float32)  # (L, obs_dim)
+        self._model = mjx.put_model(world.model)
+        self._edits = self._stack_edits(edits)
+        world.close()
+
+    def _stack_edits(self, edits: list[Any]) -> dict[str, tuple[np.ndarray, jax.Array]]:
+        """field -> (indices, values (L, n, ...)); every layout must edit the same entries."""
+        out: dict[str, tuple[np.ndarray, jax.Array]] = {}
+        for field, (index, _) in edits[0].items():
+            if not hasattr(self._model, field):
+                raise ValueError(f"{self.env_id}'s scene edits {field!r}, which mjx.Model lacks")
+            for e in edits:
+                if field not in e or not np.array_equal(e[field][0], index):
+                    raise ValueError(f"{self.env_id}'s layouts edit different entries of "
+                                     f"{field!r}; a bank of layouts needs the same ones")
+            out[field] = (np.asarray(index), jnp.asarray(np.stack([e[field][1] for e in edits])))
+        return out
+
+    # -- the Brax interface -------------------------------------------------------------------
+
+    @property
+    def observation_size(self) -> int:
+        return int(self.task.obs_dim)
+
+    @property
+    def action_size(self) -> int:
+        return int(self.task.nu)
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def model_for(self, layout: jax.Array) -> Any:
+        """The MJX model with layout ``layout``'s scene fields."""
+        fields = {}
+        for field, (index, values) in self._edits.items():
+            fields[field] = getattr(self._model, field).at[index].set(values[layout])
+        return self._model.replace(**fields)
+
+    def reset(self, rng: jax.Array) -> Any:
+        layout = jax.random.randint(rng, (), 0, self._starts.shape[0])
+        start = self._starts[layout]
+        nq, nv = self.task.nq, self.task.nv
+        data = mjx.make_data(self._model).replace(qpos=start[:nq], qvel=start[nq:nq + nv])
+        zero = jnp.zeros(())
+        return envs_base.State(pipeline_state=data, obs=start, reward=zero, done=zero,
+                               metrics={"cost": zero}, info={"layout": layout})
+
+    def step(self, state: Any, action: jax.Array) -> Any:
+        model = self.model_for(state.info["layout"])
+        ctrl = _to_ctrl(action, self._low, self._high)
+        data = state.pipeline_state.replace(ctrl=ctrl)
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data)
+        tail = state.obs[self.task.nq + self.task.nv:]  # goal and scene: fixed in an episode
+        goal = tail[: self.task.goal_dim]
+        traj = Trajectory(qpos=data.qpos[None, None], qvel=data.qvel[None, None],
+                          sensordata=data.sensordata[None, None], layout=self.task.layout)
+        cost = self.task.total_cost(traj, ctrl[None, None], goal)[0, 0]
+        obs = jnp.concatenate([data.qpos, data.qvel, tail])
+        # Brax's wrappers add their own metrics to the state's; keep theirs, update ours.
+        return state.replace(pipeline_state=data, obs=obs, reward=-cost,
+                             metrics={**state.metrics, "cost": cost})
+
+
+class BraxPolicy:
+    """A trained Brax policy used like :class:`~mppi_gym.agents.MPPIAgent`.
+
+    Args:
+        inference: ``make_policy(params, deterministic)`` of Brax PPO's networks, applied.
+        obs_dim: the observation size it was trained on.
+        low, high: the env's action box (the policy acts in [-1, 1]).
+    """
+
+    def __init__(self, inference: Callable[[jax.Array, jax.Array], Any], obs_dim: int,
+                 low: np.ndarray, high: np.ndarray, seed: int = 0) -> None:
+        self._obs_dim = obs_dim
+        low_j, high_j = jnp.asarray(low), jnp.asarray(high)
+        self._act = jax.jit(lambda obs, key: _to_ctrl(inference(obs, key)[0], low_j, high_j))
+        self._key = jax.random.PRNGKey(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Feed-forward policies keep no state; a seed redraws the (unused) sampling key."""
+        if seed is not None:
+            self._key = jax.random.PRNGKey(seed)
+
+    def act(self, obs: Any) -> np.ndarray:
+        """(nu,) action for one observation (obs_dim,)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape != (self._obs_dim,):
+            raise ValueError(f"observation has shape {obs.shape}, the policy was trained on "
+                             f"({self._obs_dim},)")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError(f"observation holds NaN or inf at indices "
+                             f"{np.flatnonzero(~np.isfinite(obs)).tolist()}")
+        self._key, key = jax.random.split(self._key)
+        return np.asarray(self._act(jnp.asarray(obs), key), dtype=np.float32)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3-style: (obs_dim,) -> ((nu,), None) or (n, obs_dim) -> ((n, nu), None)."""
+        obs = np.asarray(observation)
+        if obs.ndim == 1:
+            return self.act(obs), None
+        return np.stack([self.act(row) for row in obs]), None
+
+
+def _device_put_replicated(tree: Any, devices: Any) -> Any:
+    """``jax.device_put_replicated`` from public APIs: each leaf stacked once per device."""
+    mesh = jax.sharding.Mesh(np.array(devices), ("devices",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("devices"))
+
+    def put(leaf: Any) -> jax.Array:
+        leaf = jnp.asarray(leaf)
+        return jax.device_put(jnp.broadcast_to(leaf, (len(devices), *leaf.shape)), sharding)
+
+    return jax.tree_util.tree_map(put, tree)
+
+
+@contextlib.contextmanager
+def _brax_jax_compat() -> Iterator[None]:
+    """Brax 0.14.2 (the newest) calls ``jax.device_put_replicated``, which JAX 0.10 removed
+    (google/brax#671). While Brax trains, and only where JAX lacks it, the function is given
+    back, defined from public APIs as JAX defined it; afterwards it is taken away again."""
+    try:
+        jax.device_put_replicated  # noqa: B018 - probing: JAX raises AttributeError once removed
+        missing = False
+    except AttributeError:
+        missing = True
+    if missing:
+        setattr(jax, "device_put_replicated", _device_put_replicated)  # noqa: B010
+    try:
+        yield
+    finally:
+        if missing:
+            delattr(jax, "device_put_replicated")
+
+
+def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
+              progress: Callable[[int, Mapping[str, Any]], None] | None = None,
+              ) -> tuple[BraxPolicy, dict[str, Any]]:
+    """Brax PPO on ``env``; returns the deterministic policy and Brax's last metrics."""
+    ppo = importlib.import_module("brax.training.agents.ppo.train")
+    networks = importlib.import_module("brax.training.agents.ppo.networks")
+    spec = gym.spec(env.env_id)
+    if spec.max_episode_steps is None:
+        raise ValueError(f"{env.env_id} has no time limit; Brax PPO needs an episode length")
+
+    def network_factory(obs_size: Any, action_size: int, **kwargs: Any) -> Any:
+        return networks.make_ppo_networks(
+            obs_size, action_size, policy_hidden_layer_sizes=config.policy_hidden_layer_sizes,
+            value_hidden_layer_sizes=config.value_hidden_layer_sizes, **kwargs)
+
+    kwargs = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
+              if f.name not in ("policy_hidden_layer_sizes", "value_hidden_layer_sizes")}
+    with _brax_jax_compat():
+        make_policy, params, metrics = ppo.train(
+            environment=env, episode_length=spec.max_episode_steps,
+            network_factory=network_factory, seed=seed,
+            progress_fn=progress or (lambda step, m: None), **kwargs)
+    inference = make_policy(params, deterministic=True)
+    policy = BraxPolicy(inference, env.observation_size, np.asarray(env._low),
+                        np.asarray(env._high), seed)
+    return policy, {k: float(np.asarray(v)) for k, v in metrics.items()}
