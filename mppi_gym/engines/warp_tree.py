@@ -38,7 +38,6 @@ from typing import Any
 
 import warp as wp
 from mujoco_warp._src import smooth
-from mujoco_warp._src.types import vec10
 
 __all__ = ["check_supported", "fused_tree_passes"]
 
@@ -80,40 +79,23 @@ def _subtree_com_to_ancestors(
 
 @wp.kernel(module="unique", enable_backward=False)
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _crb_to_ancestors(
+def _add_to_ancestors(
     body_parentid: wp.array[int],
-    cinert: wp.array2d[vec10],
-    crb: wp.array2d[vec10],
+    own: wp.array2d[Any],
+    into_world: bool,
+    total: wp.array2d[Any],
 ):
-    """Add body b's inertia to every ancestor below the world body (each tree is its own)."""
+    """Add own[w, b] to total[w, a] for every ancestor a of b; the world body only if asked."""
     worldid, b = wp.tid()
     if b == 0:
         return
-    value = cinert[worldid, b]
+    value = own[worldid, b]
     a = body_parentid[b]
     while a != 0:
-        wp.atomic_add(crb, worldid, a, value)
+        wp.atomic_add(total, worldid, a, value)
         a = body_parentid[a]
-
-
-@wp.kernel(module="unique", enable_backward=False)
-@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _cfrc_to_ancestors(
-    body_parentid: wp.array[int],
-    cfrc_body: wp.array2d[wp.spatial_vector],
-    cfrc_int: wp.array2d[wp.spatial_vector],
-):
-    """Add body b's own force to every ancestor's internal force, the world body included."""
-    worldid, b = wp.tid()
-    if b == 0:
-        return
-    value = cfrc_body[worldid, b]
-    a = body_parentid[b]
-    while True:
-        wp.atomic_add(cfrc_int, worldid, a, value)
-        if a == 0:
-            break
-        a = body_parentid[a]
+    if into_world:
+        wp.atomic_add(total, worldid, 0, value)
 
 
 def com_pos(m: Any, d: Any) -> None:
@@ -137,8 +119,9 @@ def com_pos(m: Any, d: Any) -> None:
 def crb(m: Any, d: Any) -> None:
     """MuJoCo Warp's ``smooth.crb`` with its per-level kernels as one."""
     wp.copy(d.crb, d.cinert)
-    wp.launch(_crb_to_ancestors, dim=(d.nworld, m.nbody), inputs=[m.body_parentid, d.cinert],
-              outputs=[d.crb])
+    # Each tree's root stops the sum: the world body has no composite inertia.
+    wp.launch(_add_to_ancestors, dim=(d.nworld, m.nbody),
+              inputs=[m.body_parentid, d.cinert, False], outputs=[d.crb])
     d.M.zero_()
     wp.launch(smooth._M, dim=(d.nworld, m.nv),
               inputs=[m.dof_bodyid, m.dof_parentid, m.dof_armature, m.M_rownnz, m.M_rowadr,
@@ -155,8 +138,8 @@ def rne_cfrc_backward(m: Any, d: Any, own: Any = None) -> None:
     if own is None:
         own = wp.empty_like(d.cfrc_int)
     wp.copy(own, d.cfrc_int)
-    wp.launch(_cfrc_to_ancestors, dim=(d.nworld, m.nbody), inputs=[m.body_parentid, own],
-              outputs=[d.cfrc_int])
+    wp.launch(_add_to_ancestors, dim=(d.nworld, m.nbody),
+              inputs=[m.body_parentid, own, True], outputs=[d.cfrc_int])
 
 
 @contextlib.contextmanager
