@@ -15,7 +15,7 @@ measures, for the planner copy the agent would build (``MPPIAgent``'s variants a
    overflow check) and the bare graph replay for planner-option variants given on the command
    line as ``name:field=value,field=value`` (MjOption fields, ``disable=<flag>`` /
    ``enable=<flag>`` for mjDSBL_/mjENBL_ names, ``fusestatic=1``, and the engine's
-   ``graph_conditional=0``, ``fused_tree=0`` and ``sensor_skip=0``), with the solver's
+   ``graph_conditional=0``, ``fused_tree=1`` and ``sensor_skip=0``), with the solver's
    iteration statistics.
 
 Example (on the GPU machine)::

@@ -73,6 +73,16 @@ def test_one_step_is_the_papers_update(agent):
     assert d.rollouts.qpos.shape == (16, 8, agent.task.nq)
 
 
+def test_the_cost_follows_a_new_goal(agent):
+    """The agent keeps the goal on the device between calls; a new goal must still reach it."""
+    agent.act(obs_for(agent.task, (0.0, 0.5)))
+    agent.act(obs_for(agent.task, (0.5, 0.0)))
+    d = agent.last
+    costs = agent.task.total_cost(d.rollouts, jnp.asarray(d.controls), jnp.asarray([0.5, 0.0]))
+    np.testing.assert_allclose(d.costs, np.asarray(discounted_cost(costs, agent.config.gamma)),
+                               rtol=1e-5)
+
+
 def test_special_samples(agent):
     agent.act(obs_for(agent.task))
     assert np.all(agent.last.controls[0] == 0.0)  # warm start (all zero at first) + zero noise

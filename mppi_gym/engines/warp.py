@@ -545,7 +545,7 @@ class WarpEngine(Engine):
         with self.tree_passes():
             self._launch_horizon()
 
-    def tree_passes(self) -> typing.ContextManager[None]:
+    def tree_passes(self) -> contextlib.AbstractContextManager[None]:
         """The context the engine steps its model in: MuJoCo Warp's tree passes or fused ones."""
         if not self.fused_tree:
             return contextlib.nullcontext()
