@@ -50,7 +50,7 @@ def test_brax_env_follows_the_gymnasium_world(brax_env):
     rewards = []
     for _ in range(60):
         action = rng.uniform(-1, 1, brax_env.action_size).astype(np.float32)
-        ctrl = np.asarray(_to_ctrl(jnp.asarray(action), brax_env._low, brax_env._high))
+        ctrl = np.asarray(_to_ctrl(jnp.asarray(action), brax_env.action_low, brax_env.action_high))
         state = step(state, jnp.asarray(action))
         obs, reward, _, _, info = world.step(ctrl.astype(np.float64))
         if info["contact_count"] > 0:

@@ -98,7 +98,8 @@ class TaskBraxEnv(envs_base.Env):
         self.task = task = world.task
         self.substeps = task.substeps
         space = world.action_space
-        self._low, self._high = jnp.asarray(space.low), jnp.asarray(space.high)
+        # The Gymnasium action box, which the policy's [-1, 1] actions are mapped onto.
+        self.action_low, self.action_high = jnp.asarray(space.low), jnp.asarray(space.high)
         starts, edits = [], []
         for i in range(layouts):
             obs, _ = world.reset(seed=layout_seed + i)
@@ -154,7 +155,7 @@ class TaskBraxEnv(envs_base.Env):
 
     def step(self, state: Any, action: jax.Array) -> Any:
         model = self.model_for(state.info["layout"])
-        ctrl = _to_ctrl(action, self._low, self._high)
+        ctrl = _to_ctrl(action, self.action_low, self.action_high)
         data = state.pipeline_state.replace(ctrl=ctrl)
         data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data)
         tail = state.obs[self.task.nq + self.task.nv:]  # goal and scene: fixed in an episode
@@ -264,6 +265,6 @@ def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
             network_factory=network_factory, seed=seed,
             progress_fn=progress or (lambda step, m: None), **kwargs)
     inference = make_policy(params, deterministic=True)
-    policy = BraxPolicy(inference, env.observation_size, np.asarray(env._low),
-                        np.asarray(env._high), seed)
+    policy = BraxPolicy(inference, env.observation_size, np.asarray(env.action_low),
+                        np.asarray(env.action_high), seed)
     return policy, {k: float(np.asarray(v)) for k, v in metrics.items()}
