@@ -32,6 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timesteps", type=int, default=PPOConfig.num_timesteps)
     p.add_argument("--num-envs", type=int, default=PPOConfig.num_envs)
     p.add_argument("--reward-scaling", type=float, default=PPOConfig.reward_scaling)
+    p.add_argument("--entropy-cost", type=float, default=PPOConfig.entropy_cost)
+    p.add_argument("--learning-rate", type=float, default=PPOConfig.learning_rate)
     p.add_argument("--layouts", type=int, default=256, help="training episode starts")
     p.add_argument("--seed", type=int, default=0, help="training seed; evaluation uses 0..N-1")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
@@ -39,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     config = PPOConfig(num_timesteps=args.timesteps, num_envs=args.num_envs,
-                       batch_size=args.num_envs, reward_scaling=args.reward_scaling)
+                       batch_size=args.num_envs, reward_scaling=args.reward_scaling,
+                       entropy_cost=args.entropy_cost, learning_rate=args.learning_rate)
     env = TaskBraxEnv(args.id, layouts=args.layouts)
     progress: list[dict[str, Any]] = []
 
