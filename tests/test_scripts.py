@@ -1,10 +1,12 @@
-"""The table script: one JSON per table, each run with its summary, episodes and planner ranges."""
+"""The scripts: the table script writes one JSON per table, the Brax trainer its report."""
 
 from __future__ import annotations
 
 import importlib.util
 import json
 from pathlib import Path
+
+import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
@@ -27,3 +29,16 @@ def test_panda_tables_writes_one_file_per_table(tmp_path):
     assert [e["seed"] for e in run["episodes"]] == [0, 1]
     assert run["planner_randomization"] == {"body_mass": {}, "geom_friction": {},
                                             "geom_size": {}}
+
+
+def test_train_brax_reports_like_the_mppi_runs(tmp_path):
+    pytest.importorskip("brax")
+    train = _load("train_brax")
+    out = tmp_path / "brax.json"
+    assert train.main(["mppi_gym/PointNav-v0", "--timesteps", "2048", "--num-envs", "8",
+                       "--layouts", "2", "--episodes", "2", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["policy"] == "brax PPO (MJX)" and "--timesteps 2048" in doc["command"]
+    assert doc["config"]["num_envs"] == 8 and doc["layouts"] == 2
+    assert doc["summary"]["episodes"] == 2 and [e["seed"] for e in doc["episodes"]] == [0, 1]
+    assert doc["progress"] and doc["progress"][0]["step"] == 0
