@@ -219,3 +219,33 @@ def test_mesh_objects_plan_on_warp_with_nominal_mesh_sizes():
     finally:
         agent.close()
         env.close()
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"),
+                         [("mppi_gym/PandaReach-v0", {}),
+                          ("mppi_gym/PandaPush-v0", {}),
+                          ("mppi_gym/PandaPushObjects-v0", {"object": "C"})])
+def test_every_panda_task_plans_on_mjx(env_id, kwargs):
+    """The same cost on the MJX engine: one short plan per task (MJX on a CPU needs ~40 s for
+    it, so the tables run mjx on a GPU only). Object C is a mesh, which MJX varies in size."""
+    import dataclasses
+
+    from mppi_gym.agents import MPPIAgent
+
+    env = gym.make(env_id, **kwargs)
+    task = env.unwrapped.task
+    config = dataclasses.replace(task.mppi, num_samples=16, horizon=2)
+    agent = MPPIAgent(task, config, engine="mjx")
+    try:
+        obs, _ = env.reset(seed=0)
+        action = agent.act(obs)
+        space = env.action_space
+        assert np.all(np.isfinite(action))
+        assert np.all(action >= space.low) and np.all(action <= space.high)
+        d = agent.last
+        assert d.num_finite == 16 and np.ptp(np.asarray(d.costs)) > 0
+        final = np.asarray(d.rollouts.qpos)[:, -1]
+        assert np.unique(np.round(final, 6), axis=0).shape[0] > 1, "samples must differ"
+    finally:
+        agent.close()
+        env.close()
