@@ -179,16 +179,15 @@ class BraxPolicy:
     """
 
     def __init__(self, inference: Callable[[jax.Array, jax.Array], Any], obs_dim: int,
-                 low: np.ndarray, high: np.ndarray, seed: int = 0) -> None:
+                 low: np.ndarray, high: np.ndarray) -> None:
         self._obs_dim = obs_dim
         low_j, high_j = jnp.asarray(low), jnp.asarray(high)
-        self._act = jax.jit(lambda obs, key: _to_ctrl(inference(obs, key)[0], low_j, high_j))
-        self._key = jax.random.PRNGKey(seed)
+        # A deterministic policy (the distribution's mode) ignores the sampling key it takes.
+        key = jax.random.PRNGKey(0)
+        self._act = jax.jit(lambda obs: _to_ctrl(inference(obs, key)[0], low_j, high_j))
 
     def reset(self, seed: int | None = None) -> None:
-        """Feed-forward policies keep no state; a seed redraws the (unused) sampling key."""
-        if seed is not None:
-            self._key = jax.random.PRNGKey(seed)
+        """Feed-forward policies keep no state between steps; nothing to forget."""
 
     def act(self, obs: Any) -> np.ndarray:
         """(nu,) action for one observation (obs_dim,)."""
@@ -199,8 +198,7 @@ class BraxPolicy:
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"observation holds NaN or inf at indices "
                              f"{np.flatnonzero(~np.isfinite(obs)).tolist()}")
-        self._key, key = jax.random.split(self._key)
-        return np.asarray(self._act(jnp.asarray(obs), key), dtype=np.float32)
+        return np.asarray(self._act(jnp.asarray(obs)), dtype=np.float32)
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
@@ -266,5 +264,5 @@ def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
             progress_fn=progress or (lambda step, m: None), **kwargs)
     inference = make_policy(params, deterministic=True)
     policy = BraxPolicy(inference, env.observation_size, np.asarray(env.action_low),
-                        np.asarray(env.action_high), seed)
+                        np.asarray(env.action_high))
     return policy, {k: float(np.asarray(v)) for k, v in metrics.items()}
