@@ -116,7 +116,7 @@ def start_state(env_id: str, seed: int, steps: int, device: str | None) -> State
         agent = MPPIAgent(env_id, engine="warp", device=device)
         for _ in range(steps):
             obs, *_ = env.step(agent.act(obs))
-        agent.engine.close()
+        agent.close()
     parts = env.unwrapped.task.split_obs(obs)
     env.close()
     return State(qpos=np.asarray(parts.qpos), qvel=np.asarray(parts.qvel))
@@ -124,9 +124,12 @@ def start_state(env_id: str, seed: int, steps: int, device: str | None) -> State
 
 def random_controls(model: mujoco.MjModel, k: int, t: int, sigma: float,
                     seed: int) -> np.ndarray:
-    """(K, T, nu) like the agent's samples around a zero plan: N(0, sigma), clipped."""
+    """(K, T, nu) like the agent's samples around a zero plan: N(0, sigma), clipped to the
+    control ranges of limited actuators (ctrlrange is 0 0 on the others)."""
     rng = np.random.default_rng(seed)
-    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    limited = model.actuator_ctrllimited.astype(bool)
+    low = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
+    high = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
     return np.clip(rng.normal(0.0, sigma, size=(k, t, model.nu)), low, high).astype(np.float32)
 
 
