@@ -239,10 +239,27 @@ def engine_options(name: str, args: argparse.Namespace) -> dict[str, Any]:
     if base == "warp":
         if args.warp_device:
             out["device"] = args.warp_device
+        out.update(args.warp_option)
         if "[" in name:
             ncon, nj = name[len("warp["):-1].split(":")
             out.update(nconmax=int(ncon), njmax=int(nj))
     return out
+
+
+WARP_FLAGS = ("fused_tree", "graph_conditional")
+WARP_COUNTS = ("nconmax", "njmax", "iterations", "ls_iterations")
+
+
+def warp_option(text: str) -> tuple[str, Any]:
+    """``fused_tree=1`` -> ("fused_tree", True); ``iterations=5`` -> ("iterations", 5)."""
+    key, _, value = text.partition("=")
+    if key in WARP_FLAGS and value in ("0", "1"):
+        return key, value == "1"
+    if key in WARP_COUNTS and value.isdigit():
+        return key, int(value)
+    raise argparse.ArgumentTypeError(
+        f"--warp-option {text!r}: expected one of {', '.join(f + '=0|1' for f in WARP_FLAGS)} "
+        f"or {', '.join(f + '=N' for f in WARP_COUNTS)}")
 
 
 # --------------------------------------------------------------------------- measurement
@@ -630,6 +647,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--warp-sizes", action="append", default=[], metavar="NCON:NJ",
                    help="also time warp with nconmax=NCON, njmax=NJ per world (vs the default "
                         "sizes, which hold every contact the model can make)")
+    p.add_argument("--warp-option", action="append", default=[], type=warp_option,
+                   metavar="KEY=VALUE", help="a WarpEngine argument for every warp row, "
+                   "over the task's (e.g. fused_tree=1, iterations=5)")
     p.add_argument("--no-check", dest="check", action="store_false",
                    help="skip the equivalence checks against the mujoco engine")
     p.add_argument("--agent", action="append", default=[], metavar="ENV_ID",

@@ -79,6 +79,13 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
     return name, fields
 
 
+def engine_options(fields: dict[str, Any]) -> dict[str, Any]:
+    """The engine arguments among a variant's fields, typed."""
+    out: dict[str, Any] = {f: int(fields[f]) for f in COUNT_KEYS if f in fields}
+    out.update({f: fields[f] not in ("0", "") for f in FLAG_KEYS if f in fields})
+    return out
+
+
 def planner_models(env_id: str, fields: dict[str, Any]) -> tuple[list[mujoco.MjModel], Any]:
     """The agent's variants of ``env_id`` (``planner_variants`` for warp), then ``fields``."""
     task = task_for_id(env_id)
@@ -215,9 +222,7 @@ def profile_variant(env_id: str, fields: dict[str, Any], k: int, device: str | N
     variants, task = planner_models(env_id, model_fields)
     cfg = task.mppi
     t0 = time.perf_counter()
-    engine_kwargs = dict(task.engine_options.get("warp", {}))
-    engine_kwargs.update({f: int(fields[f]) for f in COUNT_KEYS if f in fields})
-    engine_kwargs.update({f: fields[f] not in ("0", "") for f in FLAG_KEYS if f in fields})
+    engine_kwargs = {**task.engine_options.get("warp", {}), **engine_options(fields)}
     engine = WarpEngine(variants, k, cfg.horizon, task.substeps, device=device, **engine_kwargs)
     if "sensor_skip" in fields:
         engine._skip_unrecorded_sensors = fields["sensor_skip"] not in ("0", "")
@@ -244,20 +249,33 @@ def profile_variant(env_id: str, fields: dict[str, Any], k: int, device: str | N
     return row
 
 
-def profile_agent(env_id: str, k: int, device: str | None, repeats: int,
-                  seed: int) -> dict[str, float]:
-    """Median ms of one ``MPPIAgent.act`` and of its parts, measured one by one: the engine's
-    rollout, the jitted update (cost, weights, next samples) and the host transfer."""
+def profile_agent(env_id: str, k: int, device: str | None, repeats: int, seed: int,
+                  options: dict[str, Any] | None = None,
+                  hlo: Path | None = None) -> dict[str, float]:
+    """Median ms of one ``MPPIAgent.act`` and of its parts, each timed alone.
+
+    ``act`` is the whole call. Then the same work step by step, with a clock read between
+    steps: ``load_controls`` (wait for JAX's samples, copy them into the graph's buffer),
+    ``graph`` (replay and wait for Warp's stream), ``overflow_check``, ``import`` (the three
+    output buffers as JAX arrays), ``update_dispatch`` and ``update_wait`` (the jitted update
+    queued, then finished) and ``host_transfer`` (the packed action to the host). Last, ways
+    to move the packed action to the host, each on a fresh update result: ``get_*``.
+    ``update_noop`` is a jitted function of the same arguments that does almost nothing (the
+    dispatch floor), ``update_native`` the update on JAX-owned copies of the trajectory.
+    ``hlo``: where to write the compiled update (XLA's optimized HLO), to count its kernels.
+    """
     import dataclasses
 
     import gymnasium as gym
     import jax
+    import jax.numpy as jnp
 
     from mppi_gym.agents.mppi import MPPIAgent
 
     task = task_for_id(env_id)
     config = dataclasses.replace(task.mppi, num_samples=k)
-    agent = MPPIAgent(task, config, engine="warp", device=device)
+    agent = MPPIAgent(task, config, engine="warp", device=device, **(options or {}))
+    engine = agent.engine
     env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
     for _ in range(5):
@@ -269,20 +287,119 @@ def profile_agent(env_id: str, k: int, device: str | None, repeats: int,
         times["act"].append(time.perf_counter() - t0)
         obs, *_ = env.step(action)
     parts = task.split_obs(obs)
+    state = State(parts.qpos, parts.qvel)
     slot = agent._plans[0]
-    goal = jax.numpy.asarray(parts.goal)
+    goal = jnp.asarray(parts.goal)
+    args = (slot.controls, goal, slot.beta, agent._noise)
+
+    def clock(name: str, t_prev: float) -> float:
+        now = time.perf_counter()
+        times[name].append(now - t_prev)
+        return now
+
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        traj = agent.engine.rollout(State(parts.qpos, parts.qvel), slot.controls)
-        t1 = time.perf_counter()
-        out = agent._update(traj, slot.controls, goal, slot.beta, agent._noise)
+        t = time.perf_counter()
+        traj = engine.rollout(state, slot.controls)
+        t = clock("rollout", t)
+        with wp.ScopedDevice(engine.device):
+            engine._state_host_np[: engine.model.nq] = state.qpos
+            engine._state_host_np[engine.model.nq:] = state.qvel
+            engine._load_controls(slot.controls)
+            t = clock("load_controls", t)
+            if engine.uses_cuda_graph:
+                wp.capture_launch(engine._graph)
+            else:  # Warp's CPU device
+                engine._run_horizon()
+            wp.synchronize_stream(engine.device)
+            t = clock("graph", t)
+        engine._check_overflow()
+        t = clock("overflow_check", t)
+        traj = engine._import_outputs()
+        t = clock("import", t)
+        out = agent._update(traj, *args)
+        t = clock("update_dispatch", t)
         jax.block_until_ready(out)
-        t2 = time.perf_counter()
+        t = clock("update_wait", t)
         jax.device_get(out["host"])
-        t3 = time.perf_counter()
-        times["rollout"].append(t1 - t0)
-        times["update"].append(t2 - t1)
-        times["host_transfer"].append(t3 - t2)
+        clock("host_transfer", t)
+
+    # Other ways to hand the outputs to JAX: one buffer through DLPack, and the arrays imported
+    # once with a jitted copy of them per call (fresh arrays without DLPack).
+    for _ in range(repeats):
+        t = time.perf_counter()
+        engine._to_jax(engine._sens_out)
+        clock("import_one", t)
+    kept = engine._import_outputs()
+    fresh = jax.jit(lambda a, b, c: (jnp.copy(a), jnp.copy(b), jnp.copy(c)))
+    jax.block_until_ready(fresh(kept.qpos, kept.qvel, kept.sensordata))
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fresh(kept.qpos, kept.qvel, kept.sensordata))
+        clock("import_jit_copy", t)
+    if hlo is not None:
+        hlo.parent.mkdir(parents=True, exist_ok=True)
+        hlo.write_text(agent._update.lower(traj, *args).compile().as_text())
+    noop = jax.jit(lambda tr, c, g, b, n: {"host": tr.qpos[0, 0, :4] + b, "next": c})
+    native = jax.tree.map(lambda x: jnp.array(x, copy=True), traj)
+    for name, fn, inputs in (("update_noop", noop, traj), ("update_native", agent._update,
+                                                            native)):
+        jax.block_until_ready(fn(inputs, *args))
+        for _ in range(repeats):
+            t = time.perf_counter()
+            jax.block_until_ready(fn(inputs, *args))
+            clock(name, t)
+
+    # Ways to get the packed action to the host, each timed from a finished update.
+    def via_numpy(x: Any) -> None:
+        np.asarray(x)
+
+    pinned = wp.zeros(out["host"].shape[0], dtype=float, device="cpu",
+                      pinned=engine.device.is_cuda)
+
+    def via_warp(x: Any) -> None:
+        with wp.ScopedDevice(engine.device):
+            wp.copy(pinned, wp.from_jax(x))
+            wp.synchronize_stream(engine.device)
+        pinned.numpy()
+
+    methods: dict[str, Any] = {"get_device_get": jax.device_get, "get_numpy": via_numpy,
+                               "get_warp_pinned": via_warp}
+    for name, fn in methods.items():
+        try:
+            for _ in range(repeats):
+                out = agent._update(traj, *args)
+                jax.block_until_ready(out)
+                t = time.perf_counter()
+                fn(out["host"])
+                clock(name, t)
+        except Exception as err:  # keep the others
+            print(f"{name}: {err!r}", flush=True)
+    # The update writing the packed action straight into pinned host memory (XLA's memory
+    # kinds), so that no separate device-to-host transfer follows it.
+    try:
+        from jax.sharding import SingleDeviceSharding
+
+        (jdev,) = out["host"].devices()
+        on_device = SingleDeviceSharding(jdev)
+        to_host = SingleDeviceSharding(jdev, memory_kind="pinned_host")
+        shardings = {name: (to_host if name == "host" else on_device) for name in out}
+        pinned_update = jax.jit(agent._update_fn, out_shardings=shardings)
+        jax.block_until_ready(pinned_update(traj, *args))
+        for _ in range(repeats):
+            t = time.perf_counter()
+            res = pinned_update(traj, *args)
+            np.asarray(res["host"])
+            clock("update_pinned_host_and_get", t)
+    except Exception as err:
+        print(f"pinned_host update: {err!r}", flush=True)
+    # The copy started as soon as the update is queued, waited for after it has finished.
+    for _ in range(repeats):
+        out = agent._update(traj, *args)
+        out["host"].copy_to_host_async()
+        jax.block_until_ready(out)
+        t = time.perf_counter()
+        np.asarray(out["host"])
+        clock("get_async_early", t)
     agent.close()
     env.close()
     return {name: 1e3 * statistics.median(v) for name, v in times.items()}
@@ -301,6 +418,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--no-stages", dest="stages", action="store_false")
     p.add_argument("--agent", action="store_true",
                    help="also time MPPIAgent.act and its parts (rollout, update, transfer)")
+    p.add_argument("--agent-variant", action="append", default=[],
+                   metavar="NAME:OPTION=VALUE,...",
+                   help="with --agent, also time an agent built with these engine options "
+                        "(graph_conditional, fused_tree: 0/1; nconmax, njmax, iterations, "
+                        "ls_iterations: ints)")
     p.add_argument("--json", type=Path, required=True)
     args = p.parse_args(argv)
 
@@ -340,9 +462,20 @@ def main(argv: Sequence[str] | None = None) -> None:
               f"{row['usage']['solver_iterations_max']} max", flush=True)
         write()
     if args.agent:
-        doc["agent_ms"] = profile_agent(args.env, args.k, args.device, args.repeats, args.seed)
-        print("agent [ms]:", {k: round(v, 2) for k, v in doc["agent_ms"].items()}, flush=True)
-        write()
+        agents: list[tuple[str, dict[str, Any]]] = [("base", {})]
+        agents += [parse_variant(v) for v in args.agent_variant]
+        doc["agent_ms"] = {}
+        for name, fields in agents:
+            options = engine_options(fields)
+            try:
+                hlo = args.json.with_name(f"{args.json.stem}_update_{name}.hlo.txt")
+                doc["agent_ms"][name] = {"engine_options": options, **profile_agent(
+                    args.env, args.k, args.device, args.repeats, args.seed, options, hlo)}
+            except Exception as err:
+                doc["agent_ms"][name] = {"engine_options": options, "error": repr(err)}
+            print(f"agent {name} [ms]:", {k: round(v, 2) if isinstance(v, float) else v
+                                          for k, v in doc["agent_ms"][name].items()}, flush=True)
+            write()
     if "stages_us" in doc:
         print("stages [us]:", {k: round(v, 1) for k, v in doc["stages_us"].items()})
     if isinstance(doc.get("kernels"), dict) and "by_name" in doc["kernels"]:

@@ -76,6 +76,10 @@ class BufferUsage:
         overflow: OR of MuJoCo Warp's overflow bits (OverflowType) over all worlds and steps.
         solver_iterations_max: most constraint-solver iterations of one world at one step.
         solver_iterations_mean: solver iterations per world and physics step, on average.
+
+    Overflow covers every physics step; the counts and iterations are sampled at the last
+    substep of each control step (the recorded one), which the engine reads in the same kernel
+    that records the step.
     """
 
     contacts: int
@@ -311,23 +315,20 @@ def _statics(host: Any) -> list[tuple[str, Any]]:
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
 def _set_state_kernel(
     state0: wp.array[float],
+    controls: wp.array3d[float],
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
+    ctrl: wp.array2d[float],
 ):
-    # state0 = [qpos (nq), qvel (nv)]
+    # state0 = [qpos (nq), qvel (nv)]; the first control step's controls go in with it.
     world = wp.tid()
     nq = qpos.shape[1]
     for i in range(nq):
         qpos[world, i] = state0[i]
     for i in range(qvel.shape[1]):
         qvel[world, i] = state0[nq + i]
-
-
-@wp.kernel
-@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _set_ctrl_kernel(controls: wp.array3d[float], t: int, ctrl: wp.array2d[float]):
-    world, j = wp.tid()
-    ctrl[world, j] = controls[world, t, j]
+    for j in range(ctrl.shape[1]):
+        ctrl[world, j] = controls[world, 0, j]
 
 
 @wp.kernel
@@ -337,10 +338,21 @@ def _record_kernel(
     qvel: wp.array2d[float],
     sensordata: wp.array2d[float],
     t: int,
+    controls: wp.array3d[float],
+    nacon: wp.array[int],
+    ncollision: wp.array[int],
+    nefc: wp.array[int],
+    overflow: wp.array[int],
+    solver_niter: wp.array[int],
     qpos_out: wp.array3d[float],
     qvel_out: wp.array3d[float],
     sensordata_out: wp.array3d[float],
+    ctrl: wp.array2d[float],
+    peak: wp.array[int],
 ):
+    # One launch per control step does all the engine's own work between physics steps (each
+    # launch costs a few microseconds however little it does): record step t, track the
+    # buffers, and load the controls of step t + 1.
     world = wp.tid()
     for i in range(qpos.shape[1]):
         qpos_out[world, t, i] = qpos[world, i]
@@ -348,22 +360,12 @@ def _record_kernel(
         qvel_out[world, t, i] = qvel[world, i]
     for i in range(sensordata.shape[1]):
         sensordata_out[world, t, i] = sensordata[world, i]
-
-
-@wp.kernel
-@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
-def _track_kernel(
-    nacon: wp.array[int],
-    ncollision: wp.array[int],
-    nefc: wp.array[int],
-    overflow: wp.array[int],
-    solver_niter: wp.array[int],
-    peak: wp.array[int],
-):
+    if t + 1 < controls.shape[1]:
+        for j in range(ctrl.shape[1]):
+            ctrl[world, j] = controls[world, t + 1, j]
     # peak = [contacts, collisions, rows of the fullest world, OR of overflow bits, most solver
-    # iterations, sum of solver iterations]; nacon, ncollision, nefc and solver_niter are
-    # overwritten every step, so they must be read after each step.
-    world = wp.tid()
+    # iterations, sum of solver iterations]. The overflow bits stay set until reset_data, so
+    # they cover every physics step; the counts are those of the step just taken.
     wp.atomic_max(peak, 2, nefc[world])
     wp.atomic_or(peak, 3, overflow[world])
     wp.atomic_max(peak, 4, solver_niter[world])
@@ -553,15 +555,13 @@ class WarpEngine(Engine):
 
     def _launch_horizon(self) -> None:
         m, d = self._wmodel, self._wdata
-        k, nu = self.num_samples, self.model.nu
+        k = self.num_samples
         wp.copy(self._state0, self._state_host)
         mjw.reset_data(m, d, reset=self._reset_mask)
-        wp.launch(_set_state_kernel, dim=k, inputs=[self._state0], outputs=[d.qpos, d.qvel])
+        wp.launch(_set_state_kernel, dim=k, inputs=[self._state0, self._controls],
+                  outputs=[d.qpos, d.qvel, d.ctrl])
         self._peak.zero_()
         for t in range(self.horizon):
-            if nu > 0:
-                wp.launch(_set_ctrl_kernel, dim=(k, nu), inputs=[self._controls, t],
-                          outputs=[d.ctrl])
             for sub in range(self.substeps):
                 # Only the last substep's sensors are recorded: the others skip the sensor
                 # stages (and the memset and rne_postconstraint that serve them).
@@ -573,11 +573,11 @@ class WarpEngine(Engine):
                     mjw.step(m, d)
                 finally:
                     m.opt.disableflags = flags
-                wp.launch(_track_kernel, dim=k,
-                          inputs=[d.nacon, d.ncollision, d.nefc, d.overflow, d.solver_niter],
-                          outputs=[self._peak])
-            wp.launch(_record_kernel, dim=k, inputs=[d.qpos, d.qvel, d.sensordata, t],
-                      outputs=[self._qpos_out, self._qvel_out, self._sens_out])
+            wp.launch(_record_kernel, dim=k,
+                      inputs=[d.qpos, d.qvel, d.sensordata, t, self._controls, d.nacon,
+                              d.ncollision, d.nefc, d.overflow, d.solver_niter],
+                      outputs=[self._qpos_out, self._qvel_out, self._sens_out, d.ctrl,
+                               self._peak])
         wp.copy(self._peak_host, self._peak)
 
     def _capture(self) -> None:
@@ -669,7 +669,7 @@ class WarpEngine(Engine):
     def _check_overflow(self) -> None:
         contacts, collisions, rows, bits, niter_max, niter_sum = (
             int(x) for x in self._peak_host.numpy())
-        steps = self.num_samples * self.horizon * self.substeps
+        steps = self.num_samples * self.horizon  # sampled once per control step
         self.usage = BufferUsage(contacts, collisions, rows, self.naconmax, self.njmax, bits,
                                  niter_max, niter_sum / steps)
         fatal = bits & _FATAL_OVERFLOW
