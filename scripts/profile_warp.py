@@ -80,9 +80,12 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def engine_options(fields: dict[str, Any]) -> dict[str, Any]:
-    """The engine arguments among a variant's fields, typed."""
+    """The engine arguments among a variant's fields, typed (``outputs``: --agent-variant only,
+    how profile_agent hands the outputs to JAX)."""
     out: dict[str, Any] = {f: int(fields[f]) for f in COUNT_KEYS if f in fields}
     out.update({f: fields[f] not in ("0", "") for f in FLAG_KEYS if f in fields})
+    if "outputs" in fields:
+        out["outputs"] = fields["outputs"]
     return out
 
 
@@ -274,8 +277,23 @@ def profile_agent(env_id: str, k: int, device: str | None, repeats: int, seed: i
 
     task = task_for_id(env_id)
     config = dataclasses.replace(task.mppi, num_samples=k)
-    agent = MPPIAgent(task, config, engine="warp", device=device, **(options or {}))
+    options = dict(options or {})
+    outputs = options.pop("outputs", "dlpack")
+    agent = MPPIAgent(task, config, engine="warp", device=device, **options)
     engine = agent.engine
+    if outputs == "copy":
+        # Candidate: the output buffers imported through DLPack once, and each rollout's
+        # arrays made by one jitted copy of them (fresh arrays, one dispatch, no DLPack).
+        kept_views = engine._import_outputs()
+        copy3 = jax.jit(lambda a, b, c: (jnp.copy(a), jnp.copy(b), jnp.copy(c)))
+
+        def import_by_copy() -> Any:
+            q, v, sd = copy3(kept_views.qpos, kept_views.qvel, kept_views.sensordata)
+            return dataclasses.replace(kept_views, qpos=q, qvel=v, sensordata=sd)
+
+        engine._import_outputs = import_by_copy  # type: ignore[method-assign]
+    elif outputs != "dlpack":
+        raise SystemExit(f"outputs must be dlpack or copy, got {outputs!r}")
     env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
     for _ in range(5):
