@@ -13,7 +13,7 @@ import pytest
 from conftest import PUSHER_XML
 
 from mppi_gym.agents import MPPIAgent, MPPIConfig
-from mppi_gym.agents.mppi import discounted_cost, importance_weights, time_shift
+from mppi_gym.agents.mppi import discounted_cost, importance_weights, jit_update, time_shift
 from mppi_gym.envs.base import Task
 
 
@@ -81,6 +81,23 @@ def test_the_cost_follows_a_new_goal(agent):
     costs = agent.task.total_cost(d.rollouts, jnp.asarray(d.controls), jnp.asarray([0.5, 0.0]))
     np.testing.assert_allclose(d.costs, np.asarray(discounted_cost(costs, agent.config.gamma)),
                                rtol=1e-5)
+
+
+def test_update_with_pinned_host_output_acts_the_same():
+    """On a GPU the update writes the action straight into pinned host memory; the same
+    update on the CPU's pinned memory must give the same actions and plans, bit for bit."""
+    plain = MPPIAgent(PusherReach(), engine="mujoco")
+    pinned = MPPIAgent(PusherReach(), engine="mujoco")
+    (device,) = pinned._noise.devices()
+    pinned._update = jit_update(pinned._update_fn, device, pinned=True)
+    obs = obs_for(plain.task)
+    for _ in range(3):
+        np.testing.assert_array_equal(plain.act(obs), pinned.act(obs))
+    out = pinned._update(pinned.last.rollouts, pinned.last.controls, jnp.asarray([0.0, 0.5]),
+                         jnp.asarray(1.0), pinned._noise)
+    assert out["host"].sharding.memory_kind == "pinned_host"
+    assert out["next_controls"].sharding.memory_kind == "device"
+    np.testing.assert_array_equal(plain._plans[0].controls, pinned._plans[0].controls)
 
 
 def test_special_samples(agent):

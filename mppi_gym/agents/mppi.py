@@ -167,6 +167,35 @@ def effective_sample_size(weights: jax.Array) -> jax.Array:
 
 # --------------------------------------------------------------------------- the agent
 
+# What the jitted update returns (see MPPIAgent._update_fn); "host" is what act reads.
+UPDATE_OUTPUTS = ("host", "next_controls", "next_beta", "costs", "weights")
+
+
+def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None) -> Any:
+    """``fn`` (returning a dict of :data:`UPDATE_OUTPUTS`) jitted to run on ``device``.
+
+    With ``pinned`` (default: on a GPU that has pinned host memory), the small ``"host"``
+    output is written by the computation itself into pinned host memory, and the rest stays on
+    the device. A separate device-to-host transfer of a dozen floats after the update took
+    0.2-0.7 ms on an H200, the update and its pinned output together ~0.1 ms
+    (benchmarks/NOTES.md), which at ~100 Hz is several percent of the whole iteration.
+    """
+    kinds = {m.kind for m in device.addressable_memories()}
+    if pinned is None:
+        pinned = device.platform == "gpu" and "pinned_host" in kinds
+    if not pinned:
+        return jax.jit(fn)
+    if "pinned_host" not in kinds:
+        raise ValueError(f"device {device} has no pinned host memory (memories: "
+                         f"{sorted(kinds)}); pass pinned=False")
+    from jax.sharding import SingleDeviceSharding
+
+    on_device = SingleDeviceSharding(device)
+    to_host = SingleDeviceSharding(device, memory_kind="pinned_host")
+    return jax.jit(fn, out_shardings={name: to_host if name == "host" else on_device
+                                      for name in UPDATE_OUTPUTS})
+
+
 
 @dataclasses.dataclass(frozen=True)
 class PlanDiagnostics:
@@ -267,7 +296,9 @@ class MPPIAgent:
             0 if cfg.brake_sample else None)
         self._noise = self._draw_noise(cfg.seed)
         self._sample = jax.jit(perturb, static_argnames="brake_index")
-        self._update = jax.jit(self._update_fn)
+        # The update runs where JAX keeps the noise and the warm start (its default device).
+        (device,) = self._noise.devices()
+        self._update = jit_update(self._update_fn, device)
         self._plans: dict[int, _Slot] = {}
         self._scene: np.ndarray | None = None
         # The goal on the device, uploaded again only when the observation's goal changes.

@@ -413,10 +413,10 @@ class WarpEngine(Engine):
             False always runs ``iterations`` iterations. With thousands of worlds one of them
             nearly always needs the most iterations, so a small fixed count is faster than a
             large cap with early exit. Default None: MuJoCo Warp's choice.
-        fused_tree: True runs each of the physics step's three backward passes over the
-            kinematic tree as one kernel (:mod:`mppi_gym.engines.warp_tree`) instead of one per
-            tree level; the same sums. Default False, MuJoCo Warp's own passes: the one fused
-            version timed on a GPU was slower (benchmarks/NOTES.md); this one is not yet timed.
+        fused_tree: True (default) runs each of the physics step's three backward passes over
+            the kinematic tree as one kernel (:mod:`mppi_gym.engines.warp_tree`) instead of one
+            per tree level; the same sums. It made the Panda push rollout 7 % faster on an H200
+            (benchmarks/NOTES.md). False: MuJoCo Warp's own passes.
 
     Outputs are float32 JAX arrays on the engine's device, views of the engine's buffers (no
     copy) that the next :meth:`rollout` overwrites. :attr:`usage` tells how full the contact and
@@ -438,7 +438,7 @@ class WarpEngine(Engine):
         iterations: int | None = None,
         ls_iterations: int | None = None,
         graph_conditional: bool | None = None,
-        fused_tree: bool = False,
+        fused_tree: bool = True,
     ) -> None:
         super().__init__(variants, num_samples, horizon, substeps)
         for label, value in (("nconmax", nconmax), ("njmax", njmax)):

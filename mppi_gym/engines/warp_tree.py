@@ -17,10 +17,10 @@ its deterministic mode) the order of the float additions varies from run to run.
 A first version walked each world's bodies leaves-first in one thread per world (MuJoCo C's order,
 no atomics); on an H100 it made the Panda push step slower than MuJoCo Warp's per-level kernels
 (graph replay 10.32 vs 9.83 ms for 16 steps at K = 1024, benchmarks/NOTES.md): one thread per
-world chains every memory access of the pass. This version is checked against MuJoCo Warp's
-passes and MuJoCo C on Warp's CPU device but not yet timed on a GPU, so the warp engine leaves it
-off unless asked (``fused_tree=True``); ``scripts/profile_warp.py --variant
-fused:fused_tree=1`` times it against the default in one run.
+world chains every memory access of the pass. This version, one thread per (world, body), made
+the same rollout faster on an H200 (9.19 vs 9.90 ms), so the warp engine runs it by default
+(``fused_tree=False`` gives MuJoCo Warp's passes back); it is checked against MuJoCo Warp's
+passes and MuJoCo C on Warp's CPU device (``tests/test_warp_tree.py``).
 
 :func:`fused_tree_passes` installs these passes into MuJoCo Warp's ``smooth`` module for the
 duration of a ``with`` block (the engine wraps its rollout, so a captured CUDA graph holds the
