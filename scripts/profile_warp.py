@@ -80,12 +80,15 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def engine_options(fields: dict[str, Any]) -> dict[str, Any]:
-    """The engine arguments among a variant's fields, typed (``outputs``: --agent-variant only,
-    how profile_agent hands the outputs to JAX)."""
+    """The engine arguments among a variant's fields, typed (--agent-variant only: ``outputs``,
+    how profile_agent hands the outputs to JAX, and ``command_buffers=0``, the update compiled
+    without XLA's CUDA graphs)."""
     out: dict[str, Any] = {f: int(fields[f]) for f in COUNT_KEYS if f in fields}
     out.update({f: fields[f] not in ("0", "") for f in FLAG_KEYS if f in fields})
     if "outputs" in fields:
         out["outputs"] = fields["outputs"]
+    if "command_buffers" in fields:  # XLA's CUDA graphs for the jitted update
+        out["command_buffers"] = fields["command_buffers"] not in ("0", "")
     return out
 
 
@@ -273,14 +276,18 @@ def profile_agent(env_id: str, k: int, device: str | None, repeats: int, seed: i
     import jax
     import jax.numpy as jnp
 
-    from mppi_gym.agents.mppi import MPPIAgent
+    from mppi_gym.agents.mppi import MPPIAgent, jit_update
 
     task = task_for_id(env_id)
     config = dataclasses.replace(task.mppi, num_samples=k)
     options = dict(options or {})
     outputs = options.pop("outputs", "dlpack")
+    command_buffers = options.pop("command_buffers", None)
     agent = MPPIAgent(task, config, engine="warp", device=device, **options)
     engine = agent.engine
+    if command_buffers is not None:
+        (jdev,) = agent._noise.devices()
+        agent._update = jit_update(agent._update_fn, jdev, command_buffers=command_buffers)
     if outputs == "copy":
         # Candidate: the output buffers imported through DLPack once, and each rollout's
         # arrays made by one jitted copy of them (fresh arrays, one dispatch, no DLPack).

@@ -171,7 +171,8 @@ def effective_sample_size(weights: jax.Array) -> jax.Array:
 UPDATE_OUTPUTS = ("host", "next_controls", "next_beta", "costs", "weights")
 
 
-def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None) -> Any:
+def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None,
+               command_buffers: bool = True) -> Any:
     """``fn`` (returning a dict of :data:`UPDATE_OUTPUTS`) jitted to run on ``device``.
 
     With ``pinned`` (default: on a GPU that has pinned host memory), the small ``"host"``
@@ -179,12 +180,15 @@ def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None) -> Any:
     the device. A separate device-to-host transfer of a dozen floats after the update took
     0.2-0.7 ms on an H200, the update and its pinned output together ~0.1 ms
     (benchmarks/NOTES.md), which at ~100 Hz is several percent of the whole iteration.
+    ``command_buffers=False`` compiles this one function without XLA's CUDA graphs
+    (``xla_gpu_enable_command_buffer``), which XLA must update whenever an input buffer moves.
     """
     kinds = {m.kind for m in device.addressable_memories()}
     if pinned is None:
         pinned = device.platform == "gpu" and "pinned_host" in kinds
+    options = None if command_buffers else {"xla_gpu_enable_command_buffer": ""}
     if not pinned:
-        return jax.jit(fn)
+        return jax.jit(fn, compiler_options=options)
     if "pinned_host" not in kinds:
         raise ValueError(f"device {device} has no pinned host memory (memories: "
                          f"{sorted(kinds)}); pass pinned=False")
@@ -193,7 +197,7 @@ def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None) -> Any:
     on_device = SingleDeviceSharding(device)
     to_host = SingleDeviceSharding(device, memory_kind="pinned_host")
     return jax.jit(fn, out_shardings={name: to_host if name == "host" else on_device
-                                      for name in UPDATE_OUTPUTS})
+                                      for name in UPDATE_OUTPUTS}, compiler_options=options)
 
 
 
