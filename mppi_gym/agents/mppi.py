@@ -186,9 +186,11 @@ def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None,
     kinds = {m.kind for m in device.addressable_memories()}
     if pinned is None:
         pinned = device.platform == "gpu" and "pinned_host" in kinds
-    options = None if command_buffers else {"xla_gpu_enable_command_buffer": ""}
+    # Passed only when set: older JAX releases have no compiler_options argument.
+    options: dict[str, Any] = {} if command_buffers else {
+        "compiler_options": {"xla_gpu_enable_command_buffer": ""}}
     if not pinned:
-        return jax.jit(fn, compiler_options=options)
+        return jax.jit(fn, **options)
     if "pinned_host" not in kinds:
         raise ValueError(f"device {device} has no pinned host memory (memories: "
                          f"{sorted(kinds)}); pass pinned=False")
@@ -197,7 +199,7 @@ def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None,
     on_device = SingleDeviceSharding(device)
     to_host = SingleDeviceSharding(device, memory_kind="pinned_host")
     return jax.jit(fn, out_shardings={name: to_host if name == "host" else on_device
-                                      for name in UPDATE_OUTPUTS}, compiler_options=options)
+                                      for name in UPDATE_OUTPUTS}, **options)
 
 
 
