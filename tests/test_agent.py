@@ -100,6 +100,18 @@ def test_update_with_pinned_host_output_acts_the_same():
     np.testing.assert_array_equal(plain._plans[0].controls, pinned._plans[0].controls)
 
 
+def test_update_without_command_buffers_acts_the_same():
+    """The option that turns off XLA's CUDA graphs for the update must stay one that XLA knows
+    (an unknown compile option is an error) and change nothing but speed."""
+    plain = MPPIAgent(PusherReach(), engine="mujoco")
+    other = MPPIAgent(PusherReach(), engine="mujoco")
+    (device,) = other._noise.devices()
+    other._update = jit_update(other._update_fn, device, command_buffers=False)
+    obs = obs_for(plain.task)
+    for _ in range(2):
+        np.testing.assert_array_equal(plain.act(obs), other.act(obs))
+
+
 def test_special_samples(agent):
     agent.act(obs_for(agent.task))
     assert np.all(agent.last.controls[0] == 0.0)  # warm start (all zero at first) + zero noise
