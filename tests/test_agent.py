@@ -83,33 +83,25 @@ def test_the_cost_follows_a_new_goal(agent):
                                rtol=1e-5)
 
 
-def test_update_with_pinned_host_output_acts_the_same():
-    """On a GPU the update writes the action straight into pinned host memory; the same
-    update on the CPU's pinned memory must give the same actions and plans, bit for bit."""
-    plain = MPPIAgent(PusherReach(), engine="mujoco")
-    pinned = MPPIAgent(PusherReach(), engine="mujoco")
-    (device,) = pinned._noise.devices()
-    pinned._update = jit_update(pinned._update_fn, device, pinned=True)
-    obs = obs_for(plain.task)
-    for _ in range(3):
-        np.testing.assert_array_equal(plain.act(obs), pinned.act(obs))
-    out = pinned._update(pinned.last.rollouts, pinned.last.controls, jnp.asarray([0.0, 0.5]),
-                         jnp.asarray(1.0), pinned._noise)
-    assert out["host"].sharding.memory_kind == "pinned_host"
-    assert out["next_controls"].sharding.memory_kind == "device"
-    np.testing.assert_array_equal(plain._plans[0].controls, pinned._plans[0].controls)
-
-
-def test_update_without_command_buffers_acts_the_same():
-    """The option that turns off XLA's CUDA graphs for the update must stay one that XLA knows
-    (an unknown compile option is an error) and change nothing but speed."""
+@pytest.mark.parametrize("options, host_memory", [
+    ({"pinned": True}, "pinned_host"),  # the GPU default, here on the CPU's pinned memory
+    ({"command_buffers": False}, "device"),  # XLA must keep knowing the option's name
+])
+def test_update_variants_act_the_same(options, host_memory):
+    """How the update is compiled (its action written straight into pinned host memory, XLA's
+    CUDA graphs off) must change nothing but speed: the same actions and plans, bit for bit."""
     plain = MPPIAgent(PusherReach(), engine="mujoco")
     other = MPPIAgent(PusherReach(), engine="mujoco")
     (device,) = other._noise.devices()
-    other._update = jit_update(other._update_fn, device, command_buffers=False)
+    other._update = jit_update(other._update_fn, device, **options)
     obs = obs_for(plain.task)
-    for _ in range(2):
+    for _ in range(3):
         np.testing.assert_array_equal(plain.act(obs), other.act(obs))
+    np.testing.assert_array_equal(plain._plans[0].controls, other._plans[0].controls)
+    out = other._update(other.last.rollouts, other.last.controls, jnp.asarray([0.0, 0.5]),
+                        jnp.asarray(1.0), other._noise)
+    assert out["host"].sharding.memory_kind == host_memory
+    assert out["next_controls"].sharding.memory_kind == "device"
 
 
 def test_special_samples(agent):
