@@ -288,17 +288,12 @@ def profile_agent(env_id: str, k: int, device: str | None, repeats: int, seed: i
     if command_buffers is not None:
         (jdev,) = agent._noise.devices()
         agent._update = jit_update(agent._update_fn, jdev, command_buffers=command_buffers)
+    # Candidate: the output buffers imported through DLPack once, and each rollout's arrays
+    # made by one jitted copy of them (fresh arrays, one dispatch, no DLPack per call).
+    kept_views = engine._import_outputs()
+    copy_outputs = jax.jit(lambda traj: jax.tree.map(jnp.copy, traj))
     if outputs == "copy":
-        # Candidate: the output buffers imported through DLPack once, and each rollout's
-        # arrays made by one jitted copy of them (fresh arrays, one dispatch, no DLPack).
-        kept_views = engine._import_outputs()
-        copy3 = jax.jit(lambda a, b, c: (jnp.copy(a), jnp.copy(b), jnp.copy(c)))
-
-        def import_by_copy() -> Any:
-            q, v, sd = copy3(kept_views.qpos, kept_views.qvel, kept_views.sensordata)
-            return dataclasses.replace(kept_views, qpos=q, qvel=v, sensordata=sd)
-
-        engine._import_outputs = import_by_copy  # type: ignore[method-assign]
+        engine._import_outputs = lambda: copy_outputs(kept_views)  # type: ignore[method-assign]
     elif outputs != "dlpack":
         raise SystemExit(f"outputs must be dlpack or copy, got {outputs!r}")
     env = gym.make(env_id)
@@ -354,18 +349,16 @@ def profile_agent(env_id: str, k: int, device: str | None, repeats: int, seed: i
         t = time.perf_counter()
         engine._to_jax(engine._sens_out)
         clock("import_one", t)
-    kept = engine._import_outputs()
-    fresh = jax.jit(lambda a, b, c: (jnp.copy(a), jnp.copy(b), jnp.copy(c)))
-    jax.block_until_ready(fresh(kept.qpos, kept.qvel, kept.sensordata))
+    jax.block_until_ready(copy_outputs(kept_views))
     for _ in range(repeats):
         t = time.perf_counter()
-        jax.block_until_ready(fresh(kept.qpos, kept.qvel, kept.sensordata))
+        jax.block_until_ready(copy_outputs(kept_views))
         clock("import_jit_copy", t)
     if hlo is not None:
         hlo.parent.mkdir(parents=True, exist_ok=True)
         hlo.write_text(agent._update.lower(traj, *args).compile().as_text())
     noop = jax.jit(lambda tr, c, g, b, n: {"host": tr.qpos[0, 0, :4] + b, "next": c})
-    native = jax.tree.map(lambda x: jnp.array(x, copy=True), traj)
+    native = copy_outputs(traj)
     for name, fn, inputs in (("update_noop", noop, traj), ("update_native", agent._update,
                                                             native)):
         jax.block_until_ready(fn(inputs, *args))
@@ -402,13 +395,8 @@ def profile_agent(env_id: str, k: int, device: str | None, repeats: int, seed: i
     # The update writing the packed action straight into pinned host memory (XLA's memory
     # kinds), so that no separate device-to-host transfer follows it.
     try:
-        from jax.sharding import SingleDeviceSharding
-
         (jdev,) = out["host"].devices()
-        on_device = SingleDeviceSharding(jdev)
-        to_host = SingleDeviceSharding(jdev, memory_kind="pinned_host")
-        shardings = {name: (to_host if name == "host" else on_device) for name in out}
-        pinned_update = jax.jit(agent._update_fn, out_shardings=shardings)
+        pinned_update = jit_update(agent._update_fn, jdev, pinned=True)
         jax.block_until_ready(pinned_update(traj, *args))
         for _ in range(repeats):
             t = time.perf_counter()

@@ -202,7 +202,6 @@ def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None,
                                       for name in UPDATE_OUTPUTS}, **options)
 
 
-
 @dataclasses.dataclass(frozen=True)
 class PlanDiagnostics:
     """What the last plan looked like.
