@@ -258,7 +258,7 @@ def warp_option(text: str) -> tuple[str, Any]:
     if key in WARP_COUNTS and value.isdigit():
         return key, int(value)
     raise argparse.ArgumentTypeError(
-        f"--warp-option {text!r}: expected one of {', '.join(f + '=0|1' for f in WARP_FLAGS)} "
+        f"{text!r}: expected one of {', '.join(f + '=0|1' for f in WARP_FLAGS)} "
         f"or {', '.join(f + '=N' for f in WARP_COUNTS)}")
 
 

@@ -51,6 +51,9 @@ import mujoco_warp as mjw
 import numpy as np
 import warp as wp
 
+# The scripts' one parser of WarpEngine arguments (scripts/ is on sys.path when run).
+from bench_engines import WARP_COUNTS, WARP_FLAGS, warp_option
+
 from mppi_gym.agents.mppi import planner_variants
 from mppi_gym.engines.base import State, apply_options
 from mppi_gym.engines.warp import WarpEngine
@@ -60,9 +63,7 @@ from mppi_gym.evaluation import machine_info
 # Variant keys that set the engine rather than the model (over the task's own engine_options):
 # buffer sizes, MuJoCo Warp's conditional graph nodes for the solver loop, and whether substeps
 # that are not recorded skip the sensors.
-COUNT_KEYS = ("nconmax", "njmax", "iterations", "ls_iterations")  # engine arguments, ints
-FLAG_KEYS = ("graph_conditional", "fused_tree")  # engine arguments, 0 or 1
-ENGINE_KEYS = (*FLAG_KEYS, "sensor_skip", *COUNT_KEYS)
+ENGINE_KEYS = (*WARP_FLAGS, "sensor_skip", *WARP_COUNTS)
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
@@ -83,8 +84,8 @@ def engine_options(fields: dict[str, Any]) -> dict[str, Any]:
     """The engine arguments among a variant's fields, typed (--agent-variant only: ``outputs``,
     how profile_agent hands the outputs to JAX, and ``command_buffers=0``, the update compiled
     without XLA's CUDA graphs)."""
-    out: dict[str, Any] = {f: int(fields[f]) for f in COUNT_KEYS if f in fields}
-    out.update({f: fields[f] not in ("0", "") for f in FLAG_KEYS if f in fields})
+    out: dict[str, Any] = dict(warp_option(f"{f}={fields[f]}")
+                               for f in (*WARP_FLAGS, *WARP_COUNTS) if f in fields)
     if "outputs" in fields:
         out["outputs"] = fields["outputs"]
     if "command_buffers" in fields:  # XLA's CUDA graphs for the jitted update
