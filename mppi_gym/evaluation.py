@@ -165,16 +165,22 @@ def _gpu_name() -> str | None:
     return out.strip().splitlines()[0] if out.strip() else None
 
 
+def results_record(env_id: str, results: Sequence[EpisodeResult],
+                   **fields: Any) -> dict[str, Any]:
+    """What an evaluation of any policy on ``env_id`` reports: ``fields`` (the policy and its
+    settings), the summary and every episode; MPPI runs and the RL baselines alike."""
+    return {"env_id": env_id, **fields, "summary": summarize(results),
+            "episodes": [r.summary() for r in results]}
+
+
 def run_record(env_id: str, env_kwargs: dict[str, Any], agent: Any,
                results: Sequence[EpisodeResult]) -> dict[str, Any]:
     """What one run of MPPI on ``env_id`` reports: engine, MPPI settings, the planner's
     randomization ranges, the summary and every episode (``mppi-gym run --json``)."""
-    return {
-        "env_id": env_id, "env_kwargs": env_kwargs, "engine": agent.engine_name,
-        "config": dataclasses.asdict(agent.config),
-        "planner_randomization": dataclasses.asdict(agent.randomization),
-        "summary": summarize(results), "episodes": [r.summary() for r in results],
-    }
+    return results_record(
+        env_id, results, env_kwargs=env_kwargs, engine=agent.engine_name,
+        config=dataclasses.asdict(agent.config),
+        planner_randomization=dataclasses.asdict(agent.randomization))
 
 
 def write_report(path: str, payload: dict[str, Any], command: str) -> None:

@@ -21,7 +21,7 @@ from typing import Any
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, train_ppo
-from mppi_gym.evaluation import run_episodes, summarize, write_report
+from mppi_gym.evaluation import results_record, run_episodes, write_report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,16 +56,16 @@ def main(argv: list[str] | None = None) -> int:
     policy, metrics = train_ppo(env, config, seed=args.seed, progress=log)
     train_s = time.perf_counter() - start
     results = run_episodes(args.id, policy, args.episodes, seed=0)
-    summary = summarize(results)
+    record = results_record(
+        args.id, results, policy="brax PPO (MJX)", config=dataclasses.asdict(config),
+        layouts=args.layouts, train_seed=args.seed, train_s=train_s, progress=progress,
+        final_metrics=metrics)
+    summary = record["summary"]
     print(f"{args.id} Brax PPO after {args.timesteps} steps ({train_s:.0f} s): "
           f"{summary['successes']}/{summary['episodes']} successes")
     if args.json:
-        write_report(args.json, {
-            "env_id": args.id, "policy": "brax PPO (MJX)", "config": dataclasses.asdict(config),
-            "layouts": args.layouts, "train_seed": args.seed, "train_s": train_s,
-            "progress": progress, "final_metrics": metrics, "summary": summary,
-            "episodes": [r.summary() for r in results],
-        }, "python scripts/train_brax.py " + " ".join(shlex.quote(a) for a in argv))
+        write_report(args.json, record,
+                     "python scripts/train_brax.py " + " ".join(shlex.quote(a) for a in argv))
     return 0
 
 

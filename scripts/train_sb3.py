@@ -19,7 +19,7 @@ import gymnasium as gym
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.baselines import ALGORITHMS, SB3Policy, algorithm
-from mppi_gym.evaluation import run_episodes, summarize, write_report
+from mppi_gym.evaluation import results_record, run_episodes, write_report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,15 +47,14 @@ def main(argv: list[str] | None = None) -> int:
         model.save(args.model)
     policy = SB3Policy(model)
     results = run_episodes(args.id, policy, args.episodes, seed=0)
-    summary = summarize(results)
+    record = results_record(args.id, results, policy=f"stable-baselines3 {args.algo}",
+                            timesteps=args.timesteps, train_seed=args.seed, train_s=train_s)
+    summary = record["summary"]
     print(f"{args.id} {args.algo} after {args.timesteps} steps ({train_s:.0f} s): "
           f"{summary['successes']}/{summary['episodes']} successes")
     if args.json:
-        write_report(args.json, {
-            "env_id": args.id, "policy": f"stable-baselines3 {args.algo}",
-            "timesteps": args.timesteps, "train_seed": args.seed, "train_s": train_s,
-            "summary": summary, "episodes": [r.summary() for r in results],
-        }, "python scripts/train_sb3.py " + " ".join(shlex.quote(a) for a in argv))
+        write_report(args.json, record,
+                     "python scripts/train_sb3.py " + " ".join(shlex.quote(a) for a in argv))
     return 0
 
 
