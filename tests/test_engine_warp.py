@@ -10,12 +10,16 @@ contacts their trajectories agree to about 1e-6 m / 1e-4 m/s here, so the test a
 ``QPOS_TOL`` / ``QVEL_TOL`` and a relative ``FORCE_RTOL`` for contact forces.
 
 The first Warp CPU kernel build takes ~30 s; all tests share one engine built once per session.
+The engine is used through its public API only (the staged rollout, its read-only properties).
 """
 
 from __future__ import annotations
 
 import importlib
+import re
 import sys
+import types
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -24,8 +28,18 @@ import pytest
 pytest.importorskip("warp")
 pytest.importorskip("mujoco_warp")
 
-from mppi_gym.engines import State, make_engine
-from mppi_gym.engines.warp import WarpEngine, WarpOverflowError
+import mppi_gym
+from mppi_gym.engines import State, Trajectory, make_engine
+from mppi_gym.engines.warp import (
+    BufferUsage,
+    WarpEngine,
+    WarpOverflowError,
+    _mjw,
+    contact_buffer_sizes,
+)
+from mppi_gym.settings import MujocoSettings, WarpSettings
+
+CPU = WarpSettings(device="cpu")
 
 QPOS_TOL = 1e-4  # m or rad
 QVEL_TOL = 2e-3  # m/s or rad/s
@@ -88,8 +102,9 @@ def _start(model: mujoco.MjModel) -> State:
 @pytest.fixture(scope="session")
 def engines():
     variants = _variants()
-    warp_engine = make_engine("warp", variants, K, T, SUBSTEPS, device="cpu")
-    reference = make_engine("mujoco", variants, K, T, SUBSTEPS, nthread=1)
+    warp_engine = make_engine("warp", variants, K, T, SUBSTEPS, settings=CPU)
+    reference = make_engine("mujoco", variants, K, T, SUBSTEPS,
+                            settings=MujocoSettings(nthread=1))
     yield warp_engine, reference, variants
     warp_engine.close()
     reference.close()
@@ -143,8 +158,8 @@ def test_option_fields_vary_per_world(engines):
     state = _start(variants[0])
     state.qpos[4] = 0.3  # drop the sphere from 30 cm
     controls = _controls()
-    warp_engine = WarpEngine(pair, K, T, SUBSTEPS, device="cpu")
-    reference = make_engine("mujoco", pair, K, T, SUBSTEPS, nthread=1)
+    warp_engine = WarpEngine(pair, K, T, SUBSTEPS, CPU)
+    reference = make_engine("mujoco", pair, K, T, SUBSTEPS, settings=MujocoSettings(nthread=1))
     try:
         traj = warp_engine.rollout(state, controls)
         _assert_matches(traj, reference.rollout(state, controls), warp_engine.layout)
@@ -156,9 +171,13 @@ def test_option_fields_vary_per_world(engines):
 
 
 def test_outputs_are_zero_copy_views(engines):
+    jnp = pytest.importorskip("jax.numpy")
     warp_engine, _, variants = engines
     traj = warp_engine.rollout(_start(variants[0]), _controls())
-    assert traj.qpos.unsafe_buffer_pointer() == warp_engine._qpos_out.ptr
+    assert warp_engine.shares_output_buffers(traj)
+    copied = Trajectory(qpos=jnp.array(traj.qpos), qvel=traj.qvel, sensordata=traj.sensordata,
+                        layout=traj.layout)
+    assert not warp_engine.shares_output_buffers(copied)
 
 
 def test_each_rollout_returns_new_arrays(engines):
@@ -182,9 +201,10 @@ def test_jax_controls_and_set_fields(engines):
     moved = {"geom_pos": (np.array([wall]), np.array([[0.36, 0.0, 0.1]]))}
     state, controls = _start(model), _controls()
     # An engine of its own, since the edit would change the shared one.
-    warp_engine = WarpEngine([model], K, T, SUBSTEPS, device="cpu")
+    warp_engine = WarpEngine([model], K, T, SUBSTEPS, CPU)
     # MujocoEngine.set_fields edits the models it is given: hand it a copy.
-    reference = make_engine("mujoco", [model.__copy__()], K, T, SUBSTEPS, nthread=1)
+    reference = make_engine("mujoco", [model.__copy__()], K, T, SUBSTEPS,
+                            settings=MujocoSettings(nthread=1))
     try:
         before = np.asarray(warp_engine.rollout(state, controls).qpos).copy()
         warp_engine.set_fields(moved)
@@ -206,8 +226,14 @@ def test_bad_inputs_raise(engines):
     bad = State(qpos=np.full(variants[0].nq, np.nan), qvel=np.zeros(variants[0].nv))
     with pytest.raises(ValueError, match="finite"):
         warp_engine.rollout(bad, _controls())
+    with pytest.raises(ValueError, match="state must have qpos"):
+        warp_engine.rollout(State(qpos=np.zeros(1), qvel=np.zeros(variants[0].nv)), _controls())
     with pytest.raises(ValueError, match="nconmax"):
-        WarpEngine(variants, K, T, device="cpu", nconmax=0)
+        WarpEngine(variants, K, T, settings=WarpSettings(device="cpu", nconmax=0))
+    with pytest.raises(TypeError, match="takes WarpSettings"):
+        WarpEngine(variants, K, T, settings=MujocoSettings())  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="Warp has no device 'cuda:99'"):
+        WarpEngine(variants, K, T, settings=WarpSettings(device="cuda:99"))
 
 
 @pytest.mark.parametrize(
@@ -215,7 +241,7 @@ def test_bad_inputs_raise(engines):
 )
 def test_undersized_buffers_raise(engines, sizes, named):
     _, _, variants = engines
-    engine = WarpEngine(variants, K, T, SUBSTEPS, device="cpu", **sizes)
+    engine = WarpEngine(variants, K, T, SUBSTEPS, WarpSettings(device="cpu", **sizes))
     try:
         with pytest.raises(WarpOverflowError, match=rf"larger {named}.*{named}=\d+"):
             engine.rollout(_start(variants[0]), _controls())
@@ -236,20 +262,25 @@ def test_solver_settings_reach_the_engine_copies_only(engines):
     state, controls = _start(variants[0]), _controls()
     warp_engine.rollout(state, controls)
     assert warp_engine.usage is not None and warp_engine.usage.solver_iterations_max > 1
-    engine = WarpEngine(variants, K, T, SUBSTEPS, device="cpu", iterations=1,
-                        ls_iterations=2, graph_conditional=False)
+    engine = WarpEngine(variants, K, T, SUBSTEPS,
+                        WarpSettings(device="cpu", iterations=1, ls_iterations=2,
+                                     graph_conditional=False))
     try:
-        assert engine._wmodel.opt.iterations == 1 and engine._wmodel.opt.ls_iterations == 2
-        assert engine._wmodel.opt.graph_conditional is False
+        opt = engine.warp_model.opt
+        assert opt.iterations == 1 and opt.ls_iterations == 2
+        assert opt.graph_conditional is False
         assert all(m.opt.iterations == 100 for m in variants)
         engine.rollout(state, controls)
         assert engine.usage is not None and engine.usage.solver_iterations_max == 1
     finally:
         engine.close()
+    # Type and range checks are WarpSettings' own now.
     with pytest.raises(ValueError, match="iterations must be a positive int"):
-        WarpEngine(variants, K, T, device="cpu", iterations=0)
-    with pytest.raises(ValueError, match="graph_conditional must be True, False or None"):
-        WarpEngine(variants, K, T, device="cpu", graph_conditional="no")
+        WarpSettings(device="cpu", iterations=0)
+    with pytest.raises(TypeError, match=re.escape("graph_conditional must be bool | None")):
+        WarpSettings(device="cpu", graph_conditional="no")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="fused_tree must be bool, got 'yes'"):
+        WarpSettings(device="cpu", fused_tree="yes")  # type: ignore[arg-type]
 
 
 def test_mesh_size_variants_are_refused_with_a_reason():
@@ -259,4 +290,188 @@ def test_mesh_size_variants_are_refused_with_a_reason():
              </mujoco>"""
     variants = [mujoco.MjModel.from_xml_string(xml.format(s=s)) for s in (0.1, 0.12)]
     with pytest.raises(ValueError, match="mesh sizes cannot be randomized per rollout"):
-        WarpEngine(variants, 2, 2, device="cpu")
+        WarpEngine(variants, 2, 2, settings=CPU)
+
+
+# --- the staged rollout -------------------------------------------------------------------------
+
+
+def test_staged_pipeline_equals_rollout(engines):
+    warp_engine, _, variants = engines
+    state, controls = _start(variants[0]), _controls()
+    whole = warp_engine.rollout(state, controls)
+    expected = {name: np.array(getattr(whole, name)) for name in ("qpos", "qvel", "sensordata")}
+    expected_usage = warp_engine.usage
+    warp_engine.rollout(state, controls[::-1].copy())  # other outputs in the buffers meanwhile
+    warp_engine.write_state(state)
+    warp_engine.load_controls(controls)
+    warp_engine.launch()
+    warp_engine.synchronize()
+    usage = warp_engine.check_overflow()
+    staged = warp_engine.outputs()
+    assert isinstance(usage, BufferUsage) and usage == expected_usage == warp_engine.usage
+    for name, value in expected.items():
+        np.testing.assert_array_equal(np.asarray(getattr(staged, name)), value, err_msg=name)
+    assert warp_engine.shares_output_buffers(staged)
+
+
+def test_stage_timer_sees_every_stage_once(engines):
+    warp_engine, _, variants = engines
+    calls: list[tuple[str, float]] = []
+    warp_engine.stage_timer = lambda name, seconds: calls.append((name, seconds))
+    try:
+        traj = warp_engine.rollout(_start(variants[0]), _controls())
+    finally:
+        warp_engine.stage_timer = None
+    assert [name for name, _ in calls] == list(WarpEngine.STAGES) == [
+        "write_state", "load_controls", "launch", "synchronize", "check_overflow", "outputs"]
+    assert all(seconds >= 0 for _, seconds in calls)
+    assert traj.qpos.shape == (K, T, variants[0].nq)
+    warp_engine.rollout(_start(variants[0]), _controls())
+    assert len(calls) == len(WarpEngine.STAGES), "an unset timer was called"
+
+
+def test_reading_before_synchronize_raises(engines):
+    warp_engine, _, variants = engines
+    warp_engine.write_state(_start(variants[0]))
+    warp_engine.load_controls(_controls())
+    warp_engine.launch()
+    try:
+        for stage in (warp_engine.outputs, warp_engine.check_overflow,
+                      lambda: warp_engine.write_state(_start(variants[0]))):
+            with pytest.raises(RuntimeError, match=r"needs synchronize\(\) first"):
+                stage()
+    finally:
+        warp_engine.synchronize()
+    warp_engine.check_overflow()
+
+
+def test_public_properties_and_step(engines):
+    warp_engine, _, variants = engines
+    model = variants[0]
+    assert str(warp_engine.device) == "cpu" and not warp_engine.uses_cuda_graph
+    assert warp_engine.naconmax == warp_engine.nconmax * K
+    assert warp_engine.warp_data.nworld == K and warp_engine.warp_model.nq == model.nq
+    assert warp_engine.skips_unrecorded_sensors
+    warp_engine.rollout(_start(model), _controls())
+    time0 = warp_engine.warp_data.time.numpy().copy()
+    qpos0 = warp_engine.warp_data.qpos.numpy().copy()
+    warp_engine.step()
+    warp_engine.synchronize()
+    np.testing.assert_allclose(warp_engine.warp_data.time.numpy(), time0 + model.opt.timestep,
+                               rtol=1e-6)
+    assert np.abs(warp_engine.warp_data.qpos.numpy() - qpos0).max() > 0
+
+
+def test_recording_every_substeps_sensors_changes_nothing(engines):
+    warp_engine, _, variants = engines
+    state, controls = _start(variants[0]), _controls()
+    skipping = np.array(warp_engine.rollout(state, controls).sensordata)
+    engine = WarpEngine(variants, K, T, SUBSTEPS,
+                        WarpSettings(device="cpu", skip_unrecorded_sensors=False))
+    try:
+        assert not engine.skips_unrecorded_sensors
+        np.testing.assert_allclose(np.asarray(engine.rollout(state, controls).sensordata),
+                                   skipping, rtol=0, atol=1e-6)
+    finally:
+        engine.close()
+
+
+def test_closed_engine_refuses_work():
+    model = _variants()[0]
+    engine = WarpEngine([model], 1, 1, 1, CPU)
+    engine.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        engine.rollout(_start(model), np.zeros((1, 1, model.nu)))
+
+
+def test_horizon_replays_as_a_captured_graph():
+    """What a CUDA capture records, replayed: Warp's CPU device can capture graphs too (Warp
+    1.20), so the rollout sequence is captured there and replayed with another start state and
+    other controls, against the same sequence run kernel by kernel. The engine itself captures
+    only on CUDA, where the host buffers are also pinned."""
+    wp = pytest.importorskip("warp")
+    mjw = pytest.importorskip("mujoco_warp")
+    from mppi_gym.engines.warp.horizon import Horizon
+    from mppi_gym.engines.warp.tree import FusedTreeStep
+
+    model = _variants()[0]
+    cpu = wp.get_device("cpu")
+    with wp.ScopedDevice(cpu):
+        m = mjw.put_model(model)
+        nconmax, njmax = contact_buffer_sizes(model, m)  # the engines' sizes: kernels cached
+        d = mjw.make_data(model, nworld=K, nconmax=nconmax, njmax=njmax)
+        horizon = Horizon(m, d, FusedTreeStep(m, d), T, SUBSTEPS, True, cpu)
+
+    def rollout(state: State, controls: np.ndarray, graph=None) -> np.ndarray:
+        horizon.state_host_np[:] = np.concatenate([state.qpos, state.qvel])
+        horizon.load_controls(controls)
+        with wp.ScopedDevice(cpu):
+            if graph is None:
+                horizon.run()
+            else:
+                wp.capture_launch(graph)
+        return np.concatenate([horizon.qpos.numpy(), horizon.sensordata.numpy()], axis=-1)
+
+    start = _start(model)
+    other = State(qpos=start.qpos + 0.01, qvel=start.qvel + 0.1)
+    eager = rollout(other, _controls()[::-1].copy())
+    try:
+        with wp.ScopedDevice(cpu), wp.ScopedCapture(device=cpu) as capture:
+            horizon.run()
+    except Exception as err:  # a Warp without CPU graphs
+        pytest.skip(f"Warp cannot capture on its CPU device: {err}")
+    rollout(start, _controls(), capture.graph)
+    np.testing.assert_array_equal(rollout(other, _controls()[::-1].copy(), capture.graph), eager)
+
+
+# --- the MuJoCo Warp adapter --------------------------------------------------------------------
+
+
+def _fake_modules(drop: str | None = None) -> dict[str, types.SimpleNamespace]:
+    """Stand-ins for the mujoco_warp._src modules with every name used, ``drop`` left out."""
+    fakes = {short: types.SimpleNamespace(**dict.fromkeys(names))
+             for short, names in _mjw.PRIVATE_NAMES.items()}
+    if drop is not None:
+        module, name = drop.split(".")
+        delattr(fakes[module], name)
+    return fakes
+
+
+def test_adapter_accepts_any_317_patch_release():
+    _mjw.check_mujoco_warp("3.17.0", _fake_modules())
+    _mjw.check_mujoco_warp("3.17.4", _fake_modules())
+
+
+def test_adapter_names_the_version_it_found():
+    with pytest.raises(_mjw.MujocoWarpVersionError) as info:
+        _mjw.check_mujoco_warp("3.18.1", _fake_modules())
+    message = str(info.value)
+    assert "found mujoco-warp 3.18.1" in message
+    assert "pip install 'mujoco-warp>=3.17,<3.18'" in message
+
+
+def test_adapter_names_exactly_the_missing_internals():
+    with pytest.raises(_mjw.MujocoWarpVersionError) as info:
+        _mjw.check_mujoco_warp("3.17.0", _fake_modules(drop="smooth._cdof"))
+    message = str(info.value)
+    assert "lacks 1 of them: mujoco_warp._src.smooth._cdof." in message
+    assert "mujoco-warp>=3.17,<3.18" in message
+    # A module that could not be imported at all: every name of it is missing.
+    modules = _fake_modules()
+    del modules["warp_util"]
+    assert _mjw.missing_names(modules) == ["mujoco_warp._src.warp_util.mark_batched"]
+
+
+def test_only_the_adapter_imports_mujoco_warp_internals():
+    root = Path(mppi_gym.__file__).resolve().parent.parent
+    adapter = Path(_mjw.__file__).resolve()
+    pattern = re.compile(r"^\s*(from\s+mujoco_warp\._src\b|import\s+mujoco_warp\._src\b|"
+                         r"from\s+mujoco_warp\s+import\s+.*\b_src\b)|"
+                         r"import_module\(\s*f?[\"']mujoco_warp\._src", re.MULTILINE)
+    offenders = [str(path.relative_to(root))
+                 for folder in ("mppi_gym", "tests", "scripts") if (root / folder).is_dir()
+                 for path in sorted((root / folder).rglob("*.py"))
+                 if path.resolve() != adapter and pattern.search(path.read_text())]
+    assert offenders == []
+    assert pattern.search(adapter.read_text()), "the pattern no longer finds the adapter's import"

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 from conftest import pusher_controls, pusher_state
 
+from mppi_gym.bench.equivalence import check_engine, compare
 from mppi_gym.engines import State, make_engine, resolve_engine
 from mppi_gym.randomization import Randomization, make_variants
+from mppi_gym.settings import MjxSettings, MujocoSettings
 
 K, T, SUBSTEPS = 4, 12, 2
 
@@ -45,7 +47,7 @@ def test_mujoco_engine_matches_mj_step(pusher_model):
 def test_each_rollout_uses_its_variant(pusher_spec):
     variants = make_variants(pusher_spec, Randomization(body_mass={"box": 0.6}), 2, seed=3)
     assert variants[0].body_mass[2] != variants[1].body_mass[2]
-    engine = make_engine("mujoco", variants, 4, T, SUBSTEPS, nthread=2)
+    engine = make_engine("mujoco", variants, 4, T, SUBSTEPS, MujocoSettings(nthread=2))
     push = np.tile(pusher_controls(1, T), (4, 1, 1))  # the same push in every rollout
     traj = engine.rollout(pusher_state(variants[0]), push)
     box_x = traj.sensor("box_pos")[:, -1, 0]
@@ -79,13 +81,27 @@ def test_mjx_matches_mujoco(mjx_pair):
     state = pusher_state(model)
     a = reference.rollout(state, controls)
     b = mjx.rollout(state, controls)
-    np.testing.assert_allclose(np.asarray(b.qpos), a.qpos, atol=1e-4)
-    np.testing.assert_allclose(np.asarray(b.qvel), a.qvel, atol=1e-3)
+    result = compare(b, a, {"qpos": 1e-4, "qvel": 1e-3}, relative=())
+    assert result["worlds_within_tol"] == 1.0, result
     np.testing.assert_allclose(np.asarray(b.sensor("tip_pos")), a.sensor("tip_pos"), atol=1e-4)
     np.testing.assert_array_equal(np.asarray(b.sensor("box_contact"))[..., 0],
                                   a.sensor("box_contact")[..., 0])
     # The box really was pushed in sample 0 in both engines.
     assert a.sensor("box_pos")[0, -1, 0] > 0.3
+
+
+def test_mjx_passes_the_bench_equivalence_check(mjx_pair):
+    """What ``mppi-gym bench`` checks on a GPU: distinct worlds, and a second call with new
+    controls that still matches (and differs from the first).
+
+    The check lets 5 % of the worlds diverge (chaotic contacts part float32 from float64); with
+    K = 4 one such world is 25 %. Seed 0's controls have none; seed 4's tumble the box in one
+    world, where the engines end 2 cm apart.
+    """
+    model, reference, mjx = mjx_pair
+    result = check_engine(mjx, reference, pusher_state(model), seed=0)
+    assert result["passed"], result["failures"]
+    assert result["first"]["worlds_within_tol"] == result["second"]["worlds_within_tol"] == 1.0
 
 
 def test_mjx_samples_follow_their_own_controls(mjx_pair):
@@ -201,8 +217,10 @@ def test_primitive_geom_edits_match_the_compiler():
 def test_mjx_solver_overrides_reach_the_engine_copies_only(pusher_model):
     from mppi_gym.engines.mjx import MjxEngine
 
-    engine = MjxEngine([pusher_model], 2, 3, iterations=4, ls_iterations=6)
+    engine = MjxEngine([pusher_model], 2, 3, settings=MjxSettings(iterations=4, ls_iterations=6))
     assert (engine.mjx_model.opt.iterations, engine.mjx_model.opt.ls_iterations) == (4, 6)
     assert pusher_model.opt.iterations == 100  # the given model is left alone
     with pytest.raises(ValueError, match="iterations must be a positive int or None, got 0"):
-        MjxEngine([pusher_model], 2, 3, iterations=0)
+        MjxEngine([pusher_model], 2, 3, settings=MjxSettings(iterations=0))
+    with pytest.raises(TypeError, match="the 'mjx' engine takes MjxSettings, got MujocoSettings"):
+        MjxEngine([pusher_model], 2, 3, settings=MujocoSettings())

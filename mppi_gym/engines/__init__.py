@@ -6,6 +6,7 @@ dependency (Warp) only matters to whoever asks for that engine.
 
 from __future__ import annotations
 
+import ctypes.util
 import importlib
 import importlib.util
 from collections.abc import Sequence
@@ -27,10 +28,18 @@ def cuda_available() -> bool:
     """True when Warp is installed and sees a CUDA device."""
     if importlib.util.find_spec("warp") is None or importlib.util.find_spec("mujoco_warp") is None:
         return False
+    # Without NVIDIA's driver library there is no GPU to find: do not start Warp (which would
+    # print that it found none).
+    if ctypes.util.find_library("cuda") is None:
+        return False
     import warp as wp
 
-    # `auto` only asks whether a GPU is there: no banner for that.
-    wp.config.quiet = True  # type: ignore[attr-defined]
+    # `auto` only asks whether a GPU is there: no banner for that (quiet until Warp 1.19,
+    # log_level since).
+    if hasattr(wp.config, "log_level"):
+        wp.config.log_level = max(wp.config.log_level, 30)  # logging.WARNING
+    else:
+        wp.config.quiet = True  # type: ignore[attr-defined]
     try:
         wp.init()
         return wp.get_cuda_device_count() > 0
@@ -67,10 +76,14 @@ def make_engine(
     num_samples: int,
     horizon: int,
     substeps: int = 1,
-    **options: Any,
+    settings: Any = None,
 ) -> Engine:
-    """Build the engine called ``name`` (``auto``, ``mujoco``, ``mjx`` or ``warp``)."""
-    return engine_class(name)(variants, num_samples, horizon, substeps, **options)
+    """Build the engine called ``name`` (``auto``, ``mujoco``, ``mjx`` or ``warp``).
+
+    ``settings``: that engine's settings (``MujocoSettings``, ``MjxSettings`` or
+    ``WarpSettings`` from :mod:`mppi_gym.settings`); None: their defaults.
+    """
+    return engine_class(name)(variants, num_samples, horizon, substeps, settings)
 
 
 __all__ = [

@@ -90,9 +90,13 @@ class Engine(abc.ABC):
         num_samples: K >= 1 rollouts per call.
         horizon: T >= 1 control steps per rollout.
         substeps: physics steps per control step (the control is held for all of them).
+        settings: the engine's own settings (:attr:`Settings`, from :mod:`mppi_gym.settings`);
+            None: their defaults.
     """
 
     name: ClassVar[str]
+    # The engine's settings class (mppi_gym.settings); ``settings=None`` means its defaults.
+    Settings: ClassVar[type]
     # Whether variants may differ in mesh geometry (MuJoCo Warp shares meshes between worlds).
     varies_meshes: ClassVar[bool] = True
 
@@ -102,7 +106,14 @@ class Engine(abc.ABC):
         num_samples: int,
         horizon: int,
         substeps: int = 1,
+        settings: Any = None,
     ) -> None:
+        if settings is None:
+            settings = self.Settings()
+        if not isinstance(settings, self.Settings):
+            raise TypeError(f"the {self.name!r} engine takes {self.Settings.__name__}, got "
+                            f"{type(settings).__name__}: {settings!r}")
+        self.settings = settings
         if len(variants) < 1:
             raise ValueError("an engine needs at least one model variant, got an empty list")
         if num_samples < 1:
@@ -233,17 +244,13 @@ def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> None:
             getattr(model, _SAMEFRAME[field])[index] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
 
 
-def solver_copies(variants: Sequence[mujoco.MjModel], iterations: int | None,
-                  ls_iterations: int | None) -> list[mujoco.MjModel]:
+def copies_with_solver_iterations(variants: Sequence[mujoco.MjModel], iterations: int | None,
+                                  ls_iterations: int | None) -> list[mujoco.MjModel]:
     """Copies of ``variants`` for an engine to own, with the solver (line-search) iteration
     counts it was asked for written into ``opt`` (None keeps the model's own)."""
-    options = {}
-    for name, value in (("iterations", iterations), ("ls_iterations", ls_iterations)):
-        if value is None:
-            continue
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-            raise ValueError(f"{name} must be a positive int or None, got {value!r}")
-        options[name] = int(value)
+    options = {name: int(value) for name, value in
+               (("iterations", iterations), ("ls_iterations", ls_iterations))
+               if value is not None}
     copies = [m.__copy__() for m in variants]
     for m in copies:
         apply_options(m, options)

@@ -22,8 +22,9 @@ from mppi_gym.engines.base import (
     State,
     Trajectory,
     apply_edits,
-    solver_copies,
+    copies_with_solver_iterations,
 )
+from mppi_gym.settings import MjxSettings
 
 
 def _batched_model(models: Sequence[mjx.Model], num_samples: int) -> tuple[mjx.Model, Any]:
@@ -50,14 +51,13 @@ def _batched_model(models: Sequence[mjx.Model], num_samples: int) -> tuple[mjx.M
 class MjxEngine(Engine):
     """Rolls out with MJX; the rollout is one jitted function of (model, qpos, qvel, controls).
 
-    Args:
-        variants, num_samples, horizon, substeps: as for every :class:`Engine`.
-        iterations, ls_iterations: constraint-solver (line-search) iterations per physics step
-            for the engine's copies (fewer is faster, less exact; vmapped, every sample runs
-            until the slowest has converged or the cap); default the models' own values.
+    Settings: :class:`~mppi_gym.settings.MjxSettings` (the solver's iteration caps for the
+    engine's copies).
     """
 
     name = "mjx"
+    Settings = MjxSettings
+    settings: MjxSettings
 
     def __init__(
         self,
@@ -65,11 +65,11 @@ class MjxEngine(Engine):
         num_samples: int,
         horizon: int,
         substeps: int = 1,
-        iterations: int | None = None,
-        ls_iterations: int | None = None,
+        settings: MjxSettings | None = None,
     ) -> None:
-        super().__init__(variants, num_samples, horizon, substeps)
-        self._mj_variants = solver_copies(self.variants, iterations, ls_iterations)
+        super().__init__(variants, num_samples, horizon, substeps, settings)
+        self._mj_variants = copies_with_solver_iterations(
+            self.variants, self.settings.iterations, self.settings.ls_iterations)
         self._put()
 
     def _put(self) -> None:

@@ -14,16 +14,19 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory, apply_edits
+from mppi_gym.settings import MujocoSettings
 
 
 class MujocoEngine(Engine):
     """Rolls out on CPU threads through ``mujoco.rollout.Rollout``.
 
-    Args:
-        nthread: worker threads; default one per CPU core (``os.cpu_count()``).
+    Settings: :class:`~mppi_gym.settings.MujocoSettings` (``nthread``: worker threads, default
+    one per CPU core).
     """
 
     name = "mujoco"
+    Settings = MujocoSettings
+    settings: MujocoSettings
 
     def __init__(
         self,
@@ -31,12 +34,10 @@ class MujocoEngine(Engine):
         num_samples: int,
         horizon: int,
         substeps: int = 1,
-        nthread: int | None = None,
+        settings: MujocoSettings | None = None,
     ) -> None:
-        super().__init__(variants, num_samples, horizon, substeps)
-        self.nthread = int(nthread or os.cpu_count() or 1)
-        if self.nthread < 1:
-            raise ValueError(f"nthread must be >= 1, got {nthread}")
+        super().__init__(variants, num_samples, horizon, substeps, settings)
+        self.nthread = self.settings.nthread or os.cpu_count() or 1
         k = self.num_samples
         self._models = [self.variants[i % len(self.variants)] for i in range(k)]
         self._datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]

@@ -1,0 +1,77 @@
+"""The engine's own Warp kernels: the start state in, and per control step the outputs out.
+
+Both run one thread per world. Arrays are float32 (Warp's ``float``); K worlds, T control steps.
+"""
+
+from __future__ import annotations
+
+import typing
+
+import warp as wp
+
+__all__ = ["record_kernel", "start_state_kernel"]
+
+
+@wp.kernel
+@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
+def start_state_kernel(
+    state0: wp.array[float],
+    controls: wp.array3d[float],
+    qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
+    ctrl: wp.array2d[float],
+):
+    """Every world starts at state0 = [qpos (nq), qvel (nv)] with its controls[:, 0] (K, T, nu)."""
+    world = wp.tid()
+    nq = qpos.shape[1]
+    for i in range(nq):
+        qpos[world, i] = state0[i]
+    for i in range(qvel.shape[1]):
+        qvel[world, i] = state0[nq + i]
+    for j in range(ctrl.shape[1]):
+        ctrl[world, j] = controls[world, 0, j]
+
+
+@wp.kernel
+@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
+def record_kernel(
+    qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
+    sensordata: wp.array2d[float],
+    t: int,
+    controls: wp.array3d[float],
+    nacon: wp.array[int],
+    ncollision: wp.array[int],
+    nefc: wp.array[int],
+    overflow: wp.array[int],
+    solver_niter: wp.array[int],
+    qpos_out: wp.array3d[float],
+    qvel_out: wp.array3d[float],
+    sensordata_out: wp.array3d[float],
+    ctrl: wp.array2d[float],
+    peak: wp.array[int],
+):
+    """Record control step t into the (K, T, ...) outputs, track the buffer peaks, load ctrl t + 1.
+
+    One launch per control step does all the engine's own work between physics steps: each
+    launch costs a few microseconds however little it does.
+    """
+    world = wp.tid()
+    for i in range(qpos.shape[1]):
+        qpos_out[world, t, i] = qpos[world, i]
+    for i in range(qvel.shape[1]):
+        qvel_out[world, t, i] = qvel[world, i]
+    for i in range(sensordata.shape[1]):
+        sensordata_out[world, t, i] = sensordata[world, i]
+    if t + 1 < controls.shape[1]:
+        for j in range(ctrl.shape[1]):
+            ctrl[world, j] = controls[world, t + 1, j]
+    # peak: diagnostics.PEAK_SLOTS. The overflow bits stay set until reset_data, so they cover
+    # every physics step; the counts are those of the step just taken.
+    wp.atomic_max(peak, 2, nefc[world])
+    wp.atomic_or(peak, 3, overflow[world])
+    wp.atomic_max(peak, 4, solver_niter[world])
+    wp.atomic_add(peak, 5, solver_niter[world])
+    if world == 0:  # nacon and ncollision count all worlds together
+        wp.atomic_max(peak, 0, nacon[0])
+        wp.atomic_max(peak, 1, ncollision[0])
