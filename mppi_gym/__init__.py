@@ -1,18 +1,22 @@
 """mppi_gym: MPPI with a parallel MuJoCo simulator as the dynamics model.
 
-Importing the package registers every task id with Gymnasium and does nothing heavier; the
-agent lives in :mod:`mppi_gym.agents`, the engines in :mod:`mppi_gym.engines`.
+Importing the package registers every task id with Gymnasium and does nothing heavier::
+
+    import gymnasium as gym
+    import mppi_gym
+
+    env = gym.make("mppi_gym/PointNav-v0")      # the world
+    agent = mppi_gym.make_agent(env)             # MPPI on the world's task
+
+Layers, each importing only those below it: ``settings`` (typed settings), ``engines``
+(rollouts), ``tasks`` (model + cost + episodes), ``agents`` (MPPI, RL baselines), ``envs``
+(the Gymnasium world and the registry), ``bench`` and ``cli`` (commands).
 """
 
-from gymnasium.envs.registration import register, registry
-
-from mppi_gym.envs import ENV_SPECS
+from mppi_gym.envs.registry import TASKS, make_agent, make_task, register_tasks
 
 __version__ = "0.1.0"
 
-for _spec in ENV_SPECS:
-    if _spec.id not in registry:
-        register(id=_spec.id, entry_point=_spec.entry_point,
-                 max_episode_steps=_spec.max_episode_steps)
+register_tasks()
 
-__all__ = ["ENV_SPECS", "__version__"]
+__all__ = ["TASKS", "__version__", "make_agent", "make_task"]

@@ -1,7 +1,10 @@
-"""``mppi-gym``: list the tasks, run MPPI on one, evaluate a saved RL policy, benchmark engines.
+"""``mppi-gym``: list the tasks, run MPPI on one, benchmark and profile the engines.
 
     mppi-gym list
     mppi-gym run mppi_gym/PointNav-v0 --episodes 100 --seed 0 --json benchmarks/point_nav.json
+    mppi-gym run mppi_gym/PandaPush-v0 --engine warp --engine-option iterations=4
+    mppi-gym bench --engines warp,mjx --ks 1024 --agent mppi_gym/PandaPush-v0 --json b.json
+    mppi-gym profile --env mppi_gym/PandaPush-v0 --k 1024 --agent --json p.json
 """
 
 from __future__ import annotations
@@ -15,20 +18,22 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from mppi_gym.bench.commands import add_bench_command
+from mppi_gym.bench.profile import add_profile_command
 from mppi_gym.engines import ENGINE_CHOICES
-from mppi_gym.envs import ENV_SPECS
+from mppi_gym.envs.registry import TASKS, task_spec
 
 
 def _check_id(env_id: str) -> None:
-    known = [s.id for s in ENV_SPECS]
-    if env_id not in known:
-        raise SystemExit(f"error: unknown task id {env_id!r}; registered ids: {', '.join(known)}"
-                         " (see `mppi-gym list`)")
+    try:
+        task_spec(env_id)
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
 
 
 def cmd_list(_: argparse.Namespace) -> int:
-    width = max(len(s.id) for s in ENV_SPECS)
-    for spec in ENV_SPECS:
+    width = max(len(s.id) for s in TASKS)
+    for spec in TASKS:
         print(f"{spec.id:<{width}}  {spec.summary}")
     return 0
 
@@ -71,14 +76,19 @@ def _table(summary: dict[str, Any]) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     _check_id(args.id)
+    import gymnasium as gym
+
     from mppi_gym.agents import MPPIAgent
-    from mppi_gym.envs import task_for_id
-    from mppi_gym.evaluation import run_episodes, run_record, write_report
+    from mppi_gym.bench.report import write_report
+    from mppi_gym.engines import resolve_engine
+    from mppi_gym.evaluation import run_episodes, run_record
+    from mppi_gym.settings import replace_from_strings
 
     try:
-        task = task_for_id(args.id, **args.env_kwargs)
+        env = gym.make(args.id, **args.env_kwargs)
     except (TypeError, ValueError) as err:  # a bad --env-kwarg: say so without a traceback
         raise SystemExit(f"error: {args.id}: {err}") from err
+    task = env.unwrapped.task  # type: ignore[attr-defined]
     overrides: dict[str, Any] = {"seed": args.seed}
     if args.samples is not None:
         overrides["num_samples"] = args.samples
@@ -86,16 +96,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides["horizon"] = args.horizon
     try:
         config = dataclasses.replace(task.mppi, **overrides)
-    except ValueError as err:
+        engine = resolve_engine(args.engine)
+        settings = replace_from_strings(task.planner.engine(engine), args.engine_option)
+    except (TypeError, ValueError) as err:
+        env.close()
         raise SystemExit(f"error: {err}") from err
-    agent = MPPIAgent(task, config, engine=args.engine)
+    agent = MPPIAgent(task, config, engine=engine, settings=settings)
     print(f"{args.id}: MPPI with engine {agent.engine_name}, K={config.num_samples}, "
           f"T={config.horizon}, {args.episodes} episodes from seed {args.seed}", file=sys.stderr)
     try:
-        results = run_episodes(args.id, agent, args.episodes, args.seed,
-                               env_kwargs=args.env_kwargs, progress=_Progress(args.episodes))
+        results = run_episodes(env, agent, args.episodes, args.seed,
+                               progress=_Progress(args.episodes))
     finally:
         agent.close()
+        env.close()
     record = run_record(args.id, args.env_kwargs, agent, results)
     print(f"\n{args.id} ({agent.engine_name}, K={config.num_samples}, T={config.horizon})")
     print(_table(record["summary"]))
@@ -123,7 +137,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
     run.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
                      help="passed to gym.make, e.g. goal_pose=2 (VALUE as a Python literal)")
+    run.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
+                     help="a field of the engine's settings over the task's, e.g. "
+                          "iterations=4 or device=cpu for warp (see mppi_gym.settings)")
     run.set_defaults(func=cmd_run)
+    add_bench_command(sub)
+    add_profile_command(sub)
     return parser
 
 

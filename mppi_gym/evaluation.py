@@ -6,16 +6,9 @@ MPPI and RL baselines go through the same loop, so their numbers compare on the 
 from __future__ import annotations
 
 import dataclasses
-import datetime
-import json
 import math
-import os
-import platform
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
-from importlib import metadata
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -76,17 +69,24 @@ def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
 
 
 def run_episodes(
-    env_id: str,
+    env: gym.Env | str,
     policy: Policy,
     episodes: int,
     seed: int,
     env_kwargs: dict[str, Any] | None = None,
     progress: Callable[[int, EpisodeResult], None] | None = None,
 ) -> list[EpisodeResult]:
-    """Episodes ``seed, seed + 1, ...`` of ``env_id``; ``progress(i, result)`` after each."""
+    """Episodes ``seed, seed + 1, ...`` of a world; ``progress(i, result)`` after each.
+
+    ``env``: a world (left open) or a registered id, made with ``env_kwargs`` (and closed).
+    """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    env = gym.make(env_id, **(env_kwargs or {}))
+    owned = isinstance(env, str)
+    if isinstance(env, str):
+        env = gym.make(env, **(env_kwargs or {}))
+    elif env_kwargs:
+        raise ValueError("env_kwargs apply to an env id, not to a world already made")
     results = []
     try:
         for i in range(episodes):
@@ -95,7 +95,8 @@ def run_episodes(
             if progress is not None:
                 progress(i, result)
     finally:
-        env.close()
+        if owned:
+            env.close()
     return results
 
 
@@ -132,39 +133,6 @@ def summarize(results: Sequence[EpisodeResult], skip_first_act: bool = True) -> 
     }
 
 
-def machine_info() -> dict[str, Any]:
-    """Where a number was measured: host, CPU, cores, Python and package versions."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    versions = {}
-    for pkg in ("mujoco", "mujoco-mjx", "jax", "gymnasium", "numpy", "warp-lang", "mujoco-warp"):
-        try:
-            versions[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            continue
-    return {"cpu": cpu, "cores": os.cpu_count(), "gpu": _gpu_name(),
-            "platform": platform.platform(), "python": sys.version.split()[0],
-            "versions": versions}
-
-
-def _gpu_name() -> str | None:
-    """The first CUDA card as nvidia-smi names it, or None on a machine without one."""
-    try:
-        out = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version",
-                              "--format=csv,noheader"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.strip().splitlines()[0] if out.strip() else None
-
-
 def results_record(env_id: str, results: Sequence[EpisodeResult],
                    **fields: Any) -> dict[str, Any]:
     """What an evaluation of any policy on ``env_id`` reports: ``fields`` (the policy and its
@@ -175,23 +143,28 @@ def results_record(env_id: str, results: Sequence[EpisodeResult],
 
 def run_record(env_id: str, env_kwargs: dict[str, Any], agent: Any,
                results: Sequence[EpisodeResult]) -> dict[str, Any]:
-    """What one run of MPPI on ``env_id`` reports: engine, MPPI settings, the planner's
-    randomization ranges, the summary and every episode (``mppi-gym run --json``)."""
+    """What one run of MPPI on ``env_id`` reports: engine and its settings, MPPI settings, the
+    planner's randomization ranges, the summary and every episode (``mppi-gym run --json``)."""
     return results_record(
         env_id, results, env_kwargs=env_kwargs, engine=agent.engine_name,
+        engine_settings=dataclasses.asdict(agent.engine.settings),
         config=dataclasses.asdict(agent.config),
         planner_randomization=dataclasses.asdict(agent.randomization))
 
 
-def write_report(path: str, payload: dict[str, Any], command: str) -> None:
-    """Write ``payload`` as JSON with the date, the machine and the command that made it."""
-    report = {
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "command": command,
-        "machine": machine_info(),
-        **payload,
-    }
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(report, f, indent=2, default=float)
-        f.write("\n")
+def episode_differences(reference: Sequence[dict[str, Any]], run: Sequence[dict[str, Any]],
+                        rtol: float = 1e-9, atol: float = 1e-12) -> list[str]:
+    """Where two reports' episodes (``record["episodes"]``) differ, one line each; empty when
+    the same seeds gave the same results. Act times are measurements, not results: ignored."""
+    if len(reference) != len(run):
+        return [f"{len(reference)} episodes in the reference, {len(run)} in the run"]
+    out = []
+    for ref, new in zip(reference, run, strict=True):
+        keys = (set(ref) | set(new)) - {"act_ms_median"}
+        for key in sorted(keys):
+            a, b = ref.get(key), new.get(key)
+            if a is None or b is None:
+                out.append(f"seed {ref.get('seed')}: {key} only in {'run' if a is None else 'ref'}")
+            elif not math.isclose(float(a), float(b), rel_tol=rtol, abs_tol=atol):
+                out.append(f"seed {ref.get('seed')}: {key} {a!r} != {b!r}")
+    return out

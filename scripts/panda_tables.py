@@ -29,9 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from mppi_gym.agents import MPPIAgent
+from mppi_gym.bench.report import write_report
 from mppi_gym.engines import resolve_engine
-from mppi_gym.envs import task_for_id
-from mppi_gym.evaluation import run_episodes, run_record, write_report
+from mppi_gym.envs import make_task
+from mppi_gym.evaluation import run_episodes, run_record
 
 # table -> (env id, episodes per run, [(task kwargs, [env kwargs of each run sharing it])])
 TABLES: dict[str, tuple[str, int, list[tuple[dict[str, Any], list[dict[str, Any]]]]]] = {
@@ -51,7 +52,7 @@ def run_table(name: str, engine: str, samples: int | None, seed: int,
     episodes = episodes or default_episodes
     runs = []
     for task_kwargs, run_kwargs in groups:
-        task = task_for_id(env_id, **task_kwargs)
+        task = make_task(env_id, **task_kwargs)
         config = task.mppi if samples is None else dataclasses.replace(task.mppi,
                                                                        num_samples=samples)
         config = dataclasses.replace(config, seed=seed)

@@ -21,7 +21,8 @@ from typing import Any
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, train_ppo
-from mppi_gym.evaluation import results_record, run_episodes, write_report
+from mppi_gym.bench.report import write_report
+from mppi_gym.evaluation import results_record, run_episodes
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,7 +19,8 @@ import gymnasium as gym
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.baselines import ALGORITHMS, SB3Policy, algorithm
-from mppi_gym.evaluation import results_record, run_episodes, write_report
+from mppi_gym.bench.report import write_report
+from mppi_gym.evaluation import results_record, run_episodes
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import ClassVar
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 from conftest import PUSHER_XML
 
+import mppi_gym
 from mppi_gym.agents import MPPIAgent, MPPIConfig
 from mppi_gym.agents.mppi import discounted_cost, importance_weights, jit_update, time_shift
-from mppi_gym.envs.base import Task
+from mppi_gym.settings import MujocoSettings, PlannerSettings, WarpSettings
+from mppi_gym.tasks import Task
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,25 +85,33 @@ def test_the_cost_follows_a_new_goal(agent):
                                rtol=1e-5)
 
 
-@pytest.mark.parametrize("options, host_memory", [
-    ({"pinned": True}, "pinned_host"),  # the GPU default, here on the CPU's pinned memory
-    ({"command_buffers": False}, "device"),  # XLA must keep knowing the option's name
+@pytest.mark.parametrize("options", [
+    {"pinned_host": True},  # the GPU default, here on the CPU's pinned memory
+    {"xla_command_buffers": False},  # XLA must keep knowing the option's name
 ])
-def test_update_variants_act_the_same(options, host_memory):
+def test_update_variants_act_the_same(options):
     """How the update is compiled (its action written straight into pinned host memory, XLA's
     CUDA graphs off) must change nothing but speed: the same actions and plans, bit for bit."""
     plain = MPPIAgent(PusherReach(), engine="mujoco")
-    other = MPPIAgent(PusherReach(), engine="mujoco")
-    (device,) = other._noise.devices()
-    other._update = jit_update(other._update_fn, device, **options)
+    other = MPPIAgent(PusherReach(), engine="mujoco", **options)
     obs = obs_for(plain.task)
     for _ in range(3):
         np.testing.assert_array_equal(plain.act(obs), other.act(obs))
-    np.testing.assert_array_equal(plain._plans[0].controls, other._plans[0].controls)
-    out = other._update(other.last.rollouts, other.last.controls, jnp.asarray([0.0, 0.5]),
-                        jnp.asarray(1.0), other._noise)
-    assert out["host"].sharding.memory_kind == host_memory
+        np.testing.assert_array_equal(plain.last.controls, other.last.controls)
+
+
+def test_pinned_update_writes_to_host_memory():
+    def update(x):
+        return {"host": x[:2] * 2.0, "next_controls": x + 1.0, "next_beta": x[0],
+                "costs": x, "weights": x}
+
+    (device,) = jnp.zeros(1).devices()
+    out = jit_update(update, device, pinned=True)(jnp.arange(4.0))
+    assert out["host"].sharding.memory_kind == "pinned_host"
     assert out["next_controls"].sharding.memory_kind == "device"
+    np.testing.assert_array_equal(np.asarray(out["host"]), [0.0, 2.0])
+    plain = jax.jit(update)(jnp.arange(4.0))
+    assert plain["host"].sharding.memory_kind == "device"
 
 
 def test_special_samples(agent):
@@ -218,45 +228,41 @@ def test_sigma_must_match_the_controls():
 
 def test_unknown_ids_and_engines():
     with pytest.raises(ValueError, match="unknown task id 'mppi_gym/Nope-v0'"):
-        MPPIAgent("mppi_gym/Nope-v0")
+        mppi_gym.make_agent("mppi_gym/Nope-v0")
+    with pytest.raises(TypeError, match="MPPIAgent takes a Task, got 'mppi_gym/PointNav-v0'"):
+        MPPIAgent("mppi_gym/PointNav-v0")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown engine 'physx'"):
         MPPIAgent(PusherReach(), engine="physx")
 
 
 def test_planner_options_reach_the_planner_copies_only():
     class Fast(PusherReach):
-        planner_options: ClassVar[dict[str, int]] = {"iterations": 3, "ls_iterations": 4}
+        default_planner = PlannerSettings(options={"iterations": 3, "ls_iterations": 4})
 
     agent = MPPIAgent(Fast(), engine="mujoco")
     assert all(v.opt.iterations == 3 and v.opt.ls_iterations == 4 for v in agent.variants)
     assert Fast().spec().compile().opt.iterations == 100  # the world's model is untouched
-
-    class Bad(PusherReach):
-        planner_options: ClassVar[dict[str, int]] = {"iteratoins": 3}
-
-    with pytest.raises(ValueError, match=r"'iteratoins' is not a field of mujoco\.MjOption"):
-        MPPIAgent(Bad(), engine="mujoco")
+    with pytest.raises(ValueError, match=r"'iteratoins' is not a field of mujoco\.MjOption; "
+                                         "valid fields: ccd_iterations"):
+        PlannerSettings(options={"iteratoins": 3})
 
 
-def test_malformed_task_models_are_named(tmp_path, monkeypatch):
-    import mppi_gym.envs.base as base
-
+def test_malformed_task_models_are_named(tmp_path):
     bad_xml = tmp_path / "broken.xml"
     bad_xml.write_text("<mujoco><worldbody><body></worldbody></mujoco>")
     no_compile = tmp_path / "no_compile.xml"
     no_compile.write_text('<mujoco><worldbody><geom type="box"/></worldbody>'
                           '<sensor><framepos objtype="site" objname="nowhere"/></sensor></mujoco>')
-    monkeypatch.setattr(base, "asset_path", lambda *parts: str(tmp_path / parts[-1]))
 
     class Broken(PusherReach):
-        model_file = "broken.xml"
+        model_file = str(bad_xml)  # an absolute path: a task outside the package
         spec = Task.spec  # read model_file, unlike PusherReach
 
     class NoCompile(Broken):
-        model_file = "no_compile.xml"
+        model_file = str(no_compile)
 
     class Missing(Broken):
-        model_file = "missing.xml"
+        model_file = str(tmp_path / "missing.xml")
 
     with pytest.raises(ValueError, match=r"broken\.xml is not valid MJCF"):
         Broken()
@@ -266,23 +272,37 @@ def test_malformed_task_models_are_named(tmp_path, monkeypatch):
         Missing()
 
 
-def test_task_engine_options_and_what_the_caller_passes():
+def test_task_engine_settings_and_what_the_caller_passes():
     class Threaded(PusherReach):
-        engine_options: ClassVar[dict[str, dict[str, int]]] = {
-            "mujoco": {"nthread": 1}, "warp": {"iterations": 2}}
+        default_planner = PlannerSettings(mujoco=MujocoSettings(nthread=1),
+                                          warp=WarpSettings(iterations=2))
 
     agent = MPPIAgent(Threaded(), engine="mujoco")  # the warp entry must not reach mujoco
-    assert agent.engine.nthread == 1
+    assert agent.engine.settings == MujocoSettings(nthread=1) and agent.engine.nthread == 1
     agent.close()
-    agent = MPPIAgent(Threaded(), engine="mujoco", nthread=2)
+    agent = MPPIAgent(Threaded(), engine="mujoco", settings=MujocoSettings(nthread=2))
     assert agent.engine.nthread == 2
     agent.close()
+    with pytest.raises(TypeError, match="engine 'mujoco' takes MujocoSettings, got WarpSettings"):
+        MPPIAgent(Threaded(), engine="mujoco", settings=WarpSettings())
 
 
 def test_planner_compiler_fields_are_checked():
-    class Typo(PusherReach):
-        planner_compiler: ClassVar[dict[str, bool]] = {"fusestatik": True}
+    with pytest.raises(ValueError, match=r"'fusestatik' is not a field of MjSpec\.compiler"):
+        PlannerSettings(compiler={"fusestatik": True})
 
-    with pytest.raises(ValueError, match=r"Typo\.planner_compiler: MjSpec has no compiler field "
-                                         "'fusestatik'"):
-        MPPIAgent(Typo(), engine="mujoco")
+
+def test_make_agent_shares_the_worlds_task_and_takes_overrides():
+    import gymnasium as gym
+
+    env = gym.make("mppi_gym/PointNav-v0", goal_distance=2.0)
+    agent = mppi_gym.make_agent(env, engine="mujoco", num_samples=32)
+    assert agent.task is env.unwrapped.task and agent.task.goal_distance == 2.0
+    assert agent.config.num_samples == 32 and agent.config.horizon == agent.task.mppi.horizon
+    agent.close()
+    agent = mppi_gym.make_agent("mppi_gym/PointNav-v0", engine="mujoco")
+    assert agent.config == agent.task.mppi
+    agent.close()
+    with pytest.raises(TypeError, match="MPPIConfig has no field 'num_sample'"):
+        mppi_gym.make_agent(env, engine="mujoco", num_sample=32)
+    env.close()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import types
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -45,7 +47,8 @@ def test_policy_runs_in_the_evaluation_loop(ppo_policy):
 def test_bad_input():
     with pytest.raises(ValueError, match="unknown algorithm 'DQNN'"):
         algorithm("DQNN")
-    policy = SB3Policy.__new__(SB3Policy)
-    policy._obs_shape = (23,)
+    # Any model with SB3's observation_space; this one is never asked to predict.
+    untrained = types.SimpleNamespace(observation_space=gym.spaces.Box(-1, 1, shape=(23,)))
+    policy = SB3Policy(untrained)
     with pytest.raises(ValueError, match=r"observation has shape \(5,\), the policy was trained"):
         policy.act(np.zeros(5))

@@ -68,7 +68,7 @@ def test_each_layout_puts_its_obstacles_into_the_model(brax_env):
     for layout in range(3):
         world.reset(seed=LAYOUT_SEED + layout)
         model = brax_env.model_for(jnp.asarray(layout))
-        for field in brax_env._edits:
+        for field in brax_env.scene_fields:
             np.testing.assert_allclose(np.asarray(getattr(model, field)),
                                        getattr(world.model, field), atol=1e-6, err_msg=field)
     first, second = (np.asarray(brax_env.model_for(jnp.asarray(j)).geom_pos) for j in (0, 1))

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
 from mppi_gym.cli import main
+from mppi_gym.evaluation import episode_differences
 
 
 def test_list(capsys):
@@ -69,3 +71,19 @@ def test_bad_env_kwarg(capsys):
     assert "--env-kwarg wants KEY=VALUE" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="goal_pose must be one of"):
         main(["run", "mppi_gym/PandaPush-v0", "--episodes", "1", "--env-kwarg", "goal_pose=7"])
+
+
+def test_point_nav_runs_give_the_committed_results(tmp_path):
+    """`mppi-gym run` on seeds 0.. reproduces the committed reference episode for episode
+    (benchmarks/point_nav_cpu.json, 100 episodes; the first three here)."""
+    reference = json.loads((Path(__file__).parents[1] / "benchmarks" / "point_nav_cpu.json")
+                           .read_text())
+    path = tmp_path / "run.json"
+    assert main(["run", "mppi_gym/PointNav-v0", "--episodes", "3", "--seed", "0",
+                 "--engine", "mujoco", "--json", str(path)]) == 0
+    run = json.loads(path.read_text())
+    assert run["config"] == reference["config"]
+    assert episode_differences(reference["episodes"][:3], run["episodes"]) == []
+    # The comparison is sharp: one changed result is found.
+    changed = [dict(run["episodes"][0], path_length=run["episodes"][0]["path_length"] * 1.001)]
+    assert episode_differences(reference["episodes"][:1], changed) != []

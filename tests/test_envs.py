@@ -8,11 +8,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from mppi_gym.agents import MPPIAgent
-from mppi_gym.envs import ENV_SPECS
-from mppi_gym.envs.point_nav import NUM_OBSTACLES, ROBOT_RADIUS
+from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
+from mppi_gym.tasks.point_nav import NUM_OBSTACLES, ROBOT_RADIUS
 
-IDS = [s.id for s in ENV_SPECS]
+IDS = [s.id for s in TASKS]
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 from mppi_gym.engines.base import SensorLayout, Trajectory
-from mppi_gym.envs import task_for_id
-from mppi_gym.envs.panda_push import PandaPushTask, push_metric, wrap_angle
-from mppi_gym.envs.panda_reach import NUM_OBSTACLES
+from mppi_gym.envs import make_task
+from mppi_gym.settings import MujocoSettings
+from mppi_gym.tasks import wrap_angle
+from mppi_gym.tasks.panda_push import PandaPushTask, push_metric
+from mppi_gym.tasks.panda_reach import NUM_OBSTACLES, PandaReachTask
 
 
 def push_traj(task: PandaPushTask, tip, block, block_yaw, zaxis=(0.0, 0.0, -1.0)) -> Trajectory:
@@ -116,7 +118,7 @@ def test_mppi_solves_the_panda_tasks(env_id, kwargs, seed):
 
 
 def test_symmetric_yaw_error():
-    from mppi_gym.envs.panda_push_objects import symmetric_yaw_error
+    from mppi_gym.tasks.panda_push_objects import symmetric_yaw_error
 
     assert symmetric_yaw_error(np.pi / 2 + 0.1, 4) == pytest.approx(0.1)  # a square: 90 deg = 0
     assert symmetric_yaw_error(np.pi - 0.1, 2) == pytest.approx(-0.1)  # a rectangle: 180 deg = 0
@@ -153,7 +155,7 @@ def test_fused_planner_copy_has_the_worlds_dynamics(env_id):
     """planner_compiler fuses joint-less bodies (fewer GPU kernel levels), nothing else."""
     from mppi_gym.engines import State, make_engine
 
-    task = task_for_id(env_id)
+    task = make_task(env_id)
     world, planner = task.spec().compile(), task.planner_spec().compile()
     assert planner.nbody < world.nbody and (planner.nq, planner.nv) == (world.nq, world.nv)
     rng = np.random.default_rng(0)
@@ -162,7 +164,7 @@ def test_fused_planner_copy_has_the_worlds_dynamics(env_id):
     state.qpos[world.joint("panda/joint4").qposadr[0]] = -2.0  # inside joint4's range
     trajs = []
     for model in (world, planner):
-        engine = make_engine("mujoco", [model], 2, 20, task.substeps, nthread=1)
+        engine = make_engine("mujoco", [model], 2, 20, task.substeps, MujocoSettings(nthread=1))
         traj = engine.rollout(state, controls)
         trajs.append([np.array(x) for x in (traj.qpos, traj.qvel, traj.sensordata)])
         engine.close()
@@ -174,24 +176,24 @@ def test_fused_planner_copy_has_the_worlds_dynamics(env_id):
 def test_reach_layouts_leave_the_goal_reachable(monkeypatch):
     """Seed 73 of the first sampler put every IK solution at its goal inside an obstacle; the
     sampler now redraws such layouts, and only those (the others keep their seeds' layouts)."""
-    from mppi_gym.envs.panda_reach import PandaReachEnv
-
-    env = gym.make("mppi_gym/PandaReach-v0").unwrapped
-    checked = PandaReachEnv._goal_is_reachable
+    env = gym.make("mppi_gym/PandaReach-v0")
+    task = env.unwrapped.task
+    checked = PandaReachTask.goal_is_reachable
     draws = {}
     for patched in (False, True):
         if patched:
-            monkeypatch.setattr(PandaReachEnv, "_goal_is_reachable", lambda *a: True)
+            monkeypatch.setattr(PandaReachTask, "goal_is_reachable", lambda *a: True)
         for seed in (0, 1, 73):
-            env.reset(seed=seed)
-            draws[patched, seed] = (env._goal.copy(), env._scene.copy())
+            parts = task.split_obs(env.reset(seed=seed)[0])
+            draws[patched, seed] = (parts.goal.copy(), parts.scene.copy())
     for seed in (0, 1):
         np.testing.assert_array_equal(draws[False, seed][0], draws[True, seed][0])
+    model = env.unwrapped.model
     old_goal, old_scene = draws[True, 73]
-    assert not checked(env, env._layout(old_scene), old_goal)
+    assert not checked(task, task.with_scene(model, old_scene), old_goal)
     new_goal, new_scene = draws[False, 73]
     assert not np.array_equal(new_goal, old_goal)
-    assert checked(env, env._layout(new_scene), new_goal)
+    assert checked(task, task.with_scene(model, new_scene), new_goal)
     env.close()
 
 
@@ -208,7 +210,8 @@ def test_mesh_objects_plan_on_warp_with_nominal_mesh_sizes():
     assert "object" in task.planner_randomization(varies_meshes=True).geom_size
     config = dataclasses.replace(task.mppi, num_samples=16, horizon=2)
     with pytest.warns(UserWarning, match=r"keep the nominal size of mesh geoms \['object'\]"):
-        agent = MPPIAgent(task, config, engine="warp", device="cpu")
+        agent = MPPIAgent(task, config, engine="warp",
+                          settings=dataclasses.replace(task.planner.warp, device="cpu"))
     try:
         assert "object" not in agent.randomization.geom_size
         assert agent.randomization.geom_friction == task.randomization.geom_friction

@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from mppi_gym.envs import ENV_SPECS
+from mppi_gym.envs import TASKS
 
 CHILD = r"""
 import json, sys
@@ -36,7 +36,7 @@ print(json.dumps({"shape": list(a.shape), "dtype": str(a.dtype), "std": float(a.
 """
 
 
-@pytest.mark.parametrize("env_id", [s.id for s in ENV_SPECS])
+@pytest.mark.parametrize("env_id", [s.id for s in TASKS])
 def test_render_rgb_array(env_id):
     if ctypes.util.find_library("OSMesa") is None:
         pytest.skip("libOSMesa is not installed (apt-get install libosmesa6)")

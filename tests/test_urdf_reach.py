@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from mppi_gym.agents import MPPIAgent, MPPIConfig
-from mppi_gym.envs.base import Task
 from mppi_gym.robots import PANDA_HOME, attach_robot, find_package, load_urdf
+from mppi_gym.tasks import Task
 
 
 def panda_urdf():

@@ -123,6 +123,11 @@ class TaskBraxEnv(envs_base.Env):
             out[field] = (np.asarray(index), jnp.asarray(np.stack([e[field][1] for e in edits])))
         return out
 
+    @property
+    def scene_fields(self) -> list[str]:
+        """The MJX model fields each layout sets (those the task's scene edits)."""
+        return list(self._edits)
+
     # -- the Brax interface -------------------------------------------------------------------
 
     @property

@@ -18,99 +18,23 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mppi_gym.agents.sampling import NoiseKind, sample_noise
+from mppi_gym.agents.sampling import sample_noise
 from mppi_gym.engines import Engine, State, Trajectory, engine_class, resolve_engine
 from mppi_gym.engines.base import apply_options
 from mppi_gym.randomization import Randomization, make_variants
+from mppi_gym.settings import ENGINE_SETTINGS, MPPIConfig
+from mppi_gym.tasks.base import Task
 
-if TYPE_CHECKING:
-    from mppi_gym.envs.base import Task
-
-
-# --------------------------------------------------------------------------- configuration
-
-
-@dataclasses.dataclass(frozen=True)
-class MPPIConfig:
-    """MPPI settings; tasks ship their own defaults (``Task.mppi``).
-
-    Attributes:
-        num_samples: K rollouts per control step.
-        horizon: T control steps per rollout.
-        sigma: noise standard deviation, one value or one per control dimension (control units).
-        gamma: discount of the per-step cost over the horizon, in (0, 1].
-        beta: initial inverse temperature (adapted each step from eta).
-        eta_min, eta_max: bounds on eta, the sum of unnormalised weights (paper: 5 < eta < 10).
-        noise: ``"halton"`` (Halton splines, the paper's) or ``"gaussian"``.
-        knots: spline knots over the horizon for Halton noise.
-        num_variants: V randomized model variants (V <= K); rollout k uses variant k mod V.
-        mean_sample: keep one sample with zero noise (the warm start itself).
-        brake_sample: keep one all-zero control sequence (stop / zero torque).
-        seed: seeds the noise and the variants.
-    """
-
-    num_samples: int = 256
-    horizon: int = 16
-    sigma: float | tuple[float, ...] = 0.5
-    gamma: float = 1.0
-    beta: float = 1.0
-    eta_min: float = 5.0
-    eta_max: float = 10.0
-    noise: NoiseKind = "halton"
-    knots: int = 4
-    num_variants: int = 8
-    mean_sample: bool = True
-    brake_sample: bool = True
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.num_samples < 1:
-            raise ValueError(f"num_samples (K) must be >= 1, got {self.num_samples}")
-        if self.horizon < 1:
-            raise ValueError(f"horizon (T) must be >= 1, got {self.horizon}")
-        sigma = np.atleast_1d(np.asarray(self.sigma, dtype=float))
-        if not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
-            raise ValueError(f"sigma must be finite and >= 0, got {self.sigma}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must lie in (0, 1], got {self.gamma}")
-        if not (np.isfinite(self.beta) and self.beta > 0):
-            raise ValueError(f"beta must be > 0, got {self.beta}")
-        if not 0.0 < self.eta_min < self.eta_max:
-            raise ValueError(
-                f"eta bounds must satisfy 0 < eta_min < eta_max, got eta_min={self.eta_min}, "
-                f"eta_max={self.eta_max}"
-            )
-        if self.eta_max > self.num_samples:
-            raise ValueError(f"eta_max={self.eta_max} exceeds num_samples={self.num_samples}: "
-                             "eta is at most K, so beta would grow without bound")
-        if self.noise not in ("halton", "gaussian"):
-            raise ValueError(f"noise must be 'halton' or 'gaussian', got {self.noise!r}")
-        if self.knots < 2:
-            raise ValueError(f"knots must be >= 2, got {self.knots}")
-        if not 1 <= self.num_variants <= self.num_samples:
-            raise ValueError(f"num_variants must lie in [1, num_samples={self.num_samples}], "
-                             f"got {self.num_variants}")
-        special = int(self.mean_sample) + int(self.brake_sample)
-        if special >= self.num_samples and special > 0:
-            raise ValueError(f"num_samples={self.num_samples} leaves no noisy sample beside the "
-                             f"{special} special samples; raise num_samples")
-
-    def sigma_vector(self, nu: int) -> np.ndarray:
-        """(nu,) per-dimension sigma."""
-        sigma = np.atleast_1d(np.asarray(self.sigma, dtype=float))
-        if sigma.shape == (1,):
-            return np.full(nu, sigma[0])
-        if sigma.shape != (nu,):
-            raise ValueError(f"sigma has {sigma.shape[0]} entries but the model has nu={nu} "
-                             "controls; give one value or one per control")
-        return sigma
+__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "jit_update",
+           "planner_variants"]
 
 
 # --------------------------------------------------------------------------- pure formulas
@@ -177,9 +101,8 @@ def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None,
 
     With ``pinned`` (default: on a GPU that has pinned host memory), the small ``"host"``
     output is written by the computation itself into pinned host memory, and the rest stays on
-    the device. A separate device-to-host transfer of a dozen floats after the update took
-    0.2-0.7 ms on an H200, the update and its pinned output together ~0.1 ms
-    (benchmarks/NOTES.md), which at ~100 Hz is several percent of the whole iteration.
+    the device: a separate device-to-host transfer of a dozen floats after the update costs
+    several times the update itself, a few percent of an iteration at ~100 Hz.
     ``command_buffers=False`` compiles this one function without XLA's CUDA graphs
     (``xla_gpu_enable_command_buffer``), which XLA must update whenever an input buffer moves.
     """
@@ -236,8 +159,8 @@ class PlanDiagnostics:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Slot:
-    """Warm start of one batch slot, kept on the device: the controls to roll out next."""
+class WarmStart:
+    """What one batch slot carries to its next plan, kept on the device."""
 
     controls: jax.Array  # (K, T, nu) V for the next call
     beta: jax.Array  # () inverse temperature for the next call
@@ -247,12 +170,12 @@ def planner_variants(task: Task, config: MPPIConfig, varies_meshes: bool = True
                      ) -> tuple[list[mujoco.MjModel], Randomization]:
     """The planner's ``config.num_variants`` model copies of ``task`` and the ranges they were
     drawn from: the task's planner spec, randomization (for an engine that can or cannot vary
-    meshes) and planner options."""
+    meshes) and the MjOption fields of its planner settings."""
     randomization = task.planner_randomization(varies_meshes)
     variants = make_variants(task.planner_spec(), randomization, config.num_variants,
                              config.seed)
     for variant in variants:
-        apply_options(variant, task.planner_options)
+        apply_options(variant, task.planner.options)
     return variants, randomization
 
 
@@ -260,38 +183,54 @@ class MPPIAgent:
     """MPPI on a batched, domain-randomized copy of a task's MuJoCo model.
 
     Args:
-        task: the task (or a registered env id, whose task is used).
-        config: MPPI settings; default: the task's ``mppi`` defaults.
+        task: the task (``mppi_gym.make_task(id)``, a world's ``env.unwrapped.task``, or one
+            of your own); ``mppi_gym.make_agent(env_or_id)`` builds the agent from either.
+        config: MPPI settings; default: the task's (``task.mppi``).
         engine: ``auto`` (warp on a CUDA GPU, else mujoco), ``mujoco``, ``mjx`` or ``warp``.
-        engine_options: passed to the engine (e.g. ``nthread`` for mujoco), over the task's
-            own ``engine_options`` for that engine.
+        settings: that engine's settings (``MujocoSettings``, ``MjxSettings``,
+            ``WarpSettings``); default: the task's own for it (``task.planner``). To change one
+            field, ``dataclasses.replace(task.planner.warp, device="cpu")``.
+        pinned_host, xla_command_buffers: how the update after the rollout is compiled (see
+            :func:`jit_update`); they change its speed, never its result.
 
     Use it as ``action = agent.act(obs)`` in an ordinary Gymnasium loop, or through the SB3-style
-    ``predict``; call ``reset()`` at the start of every episode.
+    ``predict``; call ``reset()`` at the start of every episode. ``stage_timer``, when set to a
+    callable, is called with (stage, seconds) for each stage of ``act``: ``rollout``,
+    ``update`` (the jitted update queued) and ``host`` (the action on the host).
     """
 
     def __init__(
         self,
-        task: Task | str,
+        task: Task,
         config: MPPIConfig | None = None,
         engine: str = "auto",
-        **engine_options: Any,
+        settings: Any = None,
+        *,
+        pinned_host: bool | None = None,
+        xla_command_buffers: bool = True,
     ) -> None:
-        if isinstance(task, str):
-            from mppi_gym.envs import task_for_id
-
-            task = task_for_id(task)
+        if not isinstance(task, Task):
+            raise TypeError(
+                f"MPPIAgent takes a Task, got {task!r}; for a registered id use "
+                "mppi_gym.make_agent(id) or MPPIAgent(mppi_gym.make_task(id))")
+        if config is not None and not isinstance(config, MPPIConfig):
+            raise TypeError(f"config must be an MPPIConfig, got {type(config).__name__}")
         self.task = task
         self.config = config if config is not None else task.mppi
         cfg = self.config
         self.engine_name = resolve_engine(engine)
         engine_cls = engine_class(self.engine_name)
+        if settings is None:
+            settings = task.planner.engine(self.engine_name)
+        elif not isinstance(settings, ENGINE_SETTINGS[self.engine_name]):
+            raise TypeError(f"engine {self.engine_name!r} takes "
+                            f"{ENGINE_SETTINGS[self.engine_name].__name__}, got "
+                            f"{type(settings).__name__}")
         self.variants, self.randomization = planner_variants(task, cfg,
                                                              engine_cls.varies_meshes)
         model = self.variants[0]
-        options = {**task.engine_options.get(self.engine_name, {}), **engine_options}
         self.engine: Engine = engine_cls(self.variants, cfg.num_samples, cfg.horizon,
-                                         task.substeps, **options)
+                                         task.substeps, settings)
         self.nu = model.nu
         limited = model.actuator_ctrllimited.astype(bool)
         self.low = jnp.asarray(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf))
@@ -303,8 +242,10 @@ class MPPIAgent:
         self._sample = jax.jit(perturb, static_argnames="brake_index")
         # The update runs where JAX keeps the noise and the warm start (its default device).
         (device,) = self._noise.devices()
-        self._update = jit_update(self._update_fn, device)
-        self._plans: dict[int, _Slot] = {}
+        self._update = jit_update(self._update_fn, device, pinned=pinned_host,
+                                  command_buffers=xla_command_buffers)
+        self._plans: dict[int, WarmStart] = {}
+        self.stage_timer: Callable[[str, float], None] | None = None
         self._scene: np.ndarray | None = None
         # The goal on the device, uploaded again only when the observation's goal changes.
         self._goal: tuple[np.ndarray, jax.Array] | None = None
@@ -320,11 +261,11 @@ class MPPIAgent:
             noise[0] = 0.0  # sample 0 is the warm start itself
         return jnp.asarray(noise)
 
-    def _initial_slot(self) -> _Slot:
+    def _initial_warm_start(self) -> WarmStart:
         plan = jnp.zeros((self.config.horizon, self.nu))
         controls = self._sample(plan, self._noise, self.low, self.high,
                                 brake_index=self._brake_index)
-        return _Slot(controls, jnp.asarray(self.config.beta, dtype=controls.dtype))
+        return WarmStart(controls, jnp.asarray(self.config.beta, dtype=controls.dtype))
 
     def reset(self, seed: int | None = None) -> None:
         """Forget the warm start and beta (every batch slot); with a seed, redraw the noise."""
@@ -384,14 +325,22 @@ class MPPIAgent:
                                                                            self._scene)):
             self.engine.set_fields(self.task.scene_edits(self.engine.model, parts.scene))
             self._scene = parts.scene.copy()
-        current = self._plans.get(slot) or self._initial_slot()
+        current = self._plans.get(slot) or self._initial_warm_start()
+        timer = self.stage_timer
+        t = time.perf_counter()
         traj = self.engine.rollout(State(parts.qpos, parts.qvel), current.controls)
+        if timer is not None:
+            t = _mark(timer, "rollout", t)
         if self._goal is None or not np.array_equal(parts.goal, self._goal[0]):
             self._goal = (parts.goal.copy(), jnp.asarray(parts.goal))
         out = self._update(traj, current.controls, self._goal[1], current.beta, self._noise)
+        if timer is not None:
+            t = _mark(timer, "update", t)
         # Only the action and the scalars cross to the host, packed into one transfer; V' and
         # beta stay on the device.
         host = np.asarray(jax.device_get(out["host"]), dtype=np.float64)
+        if timer is not None:
+            _mark(timer, "host", t)
         action = host[: self.nu]
         beta, eta, min_cost, ess, num_finite = host[self.nu:]
         num_finite = int(num_finite)
@@ -404,7 +353,7 @@ class MPPIAgent:
             action = np.clip(np.zeros(self.nu), self.low, self.high)
             self._plans.pop(slot, None)
         else:
-            self._plans[slot] = _Slot(out["next_controls"], out["next_beta"])
+            self._plans[slot] = WarmStart(out["next_controls"], out["next_beta"])
         self.last = PlanDiagnostics(
             eta=float(eta), beta=float(beta), min_cost=float(min_cost), ess=float(ess),
             plan_time_s=time.perf_counter() - start, num_finite=num_finite,
@@ -446,3 +395,10 @@ class MPPIAgent:
 
     def close(self) -> None:
         self.engine.close()
+
+
+def _mark(timer: Callable[[str, float], None], stage: str, since: float) -> float:
+    """Report ``stage`` as having taken the time since ``since``; returns now."""
+    now = time.perf_counter()
+    timer(stage, now - since)
+    return now

@@ -7,14 +7,12 @@ and evaluated at the T control steps. The result is smooth noise that covers the
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.special import erfinv
 from scipy.stats import qmc
 
-NoiseKind = Literal["halton", "gaussian"]
+from mppi_gym.settings import NoiseKind
 
 
 def halton_normal(num: int, dim: int, seed: int) -> np.ndarray:

@@ -1,45 +1,25 @@
-"""Task environments; ``ENV_SPECS`` is the one list of registered ids."""
+"""Worlds: one generic Gymnasium env over any task (:class:`TaskEnv`), and the registry of ids.
+
+``TaskEnv`` loads on first use, so that ``import mppi_gym`` (which registers the ids) stays
+light.
+"""
 
 from __future__ import annotations
 
-import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from mppi_gym.envs.registry import TASKS, TaskSpec, make_agent, make_task, register_tasks, task_spec
 
 if TYPE_CHECKING:
-    from mppi_gym.envs.base import Task
+    from mppi_gym.envs.task_env import TaskEnv
+
+__all__ = ["TASKS", "TaskEnv", "TaskSpec", "make_agent", "make_task", "register_tasks",
+           "task_spec"]
 
 
-@dataclasses.dataclass(frozen=True)
-class EnvSpec:
-    """One registered task: its Gymnasium id, entry point and episode length in steps."""
+def __getattr__(name: str) -> Any:
+    if name == "TaskEnv":
+        from mppi_gym.envs.task_env import TaskEnv
 
-    id: str
-    entry_point: str
-    max_episode_steps: int
-    summary: str
-
-
-ENV_SPECS: tuple[EnvSpec, ...] = (
-    EnvSpec("mppi_gym/PointNav-v0", "mppi_gym.envs.point_nav:PointNavEnv", 250,
-            "3-DOF holonomic point robot to a goal 3.5 m away among 5 random obstacles"),
-    EnvSpec("mppi_gym/PandaPush-v0", "mppi_gym.envs.panda_push:PandaPushEnv", 250,
-            "Panda with a stick pushes a block to Pose 1 (0 deg) or Pose 2 (90 deg, goal_pose=2)"),
-    EnvSpec("mppi_gym/PandaPushObjects-v0", "mppi_gym.envs.panda_push_objects:PandaPushObjectsEnv",
-            200, "Panda with a stick pushes object A-E (object=...) to one of three goal poses"),
-    EnvSpec("mppi_gym/PandaReach-v0", "mppi_gym.envs.panda_reach:PandaReachEnv", 100,
-            "7-DOF Panda reaches a random goal among 5 random sphere obstacles"),
-)
-
-
-def task_for_id(env_id: str, **kwargs) -> Task:
-    """The planner-side task of a registered env id (builds the env once to get it)."""
-    import gymnasium as gym
-
-    known = [s.id for s in ENV_SPECS]
-    if env_id not in known:
-        raise ValueError(f"unknown task id {env_id!r}; registered ids: {', '.join(known)}")
-    env = gym.make(env_id, **kwargs)
-    try:
-        return env.unwrapped.task  # type: ignore[attr-defined]
-    finally:
-        env.close()
+        return TaskEnv
+    raise AttributeError(f"module 'mppi_gym.envs' has no attribute {name!r}")

@@ -1,9 +1,9 @@
-"""PandaPushObjects-v0: the Panda's stick pushes one of five objects (A-E) to one of three poses.
+"""PandaPushObjects: the Panda's stick pushes one of five objects (A-E) to one of three poses.
 
-The paper's experiment 5 (after Cong et al. 2020): the PandaPush cost with the paper's re-tuned
-weights, object mass and friction +-30 %, table friction +-90 %, object size with 2 mm Gaussian
-noise, in every rollout and in the world. Success: within 0.05 m and 0.17 rad of the goal pose,
-the yaw error taken modulo the object's symmetry (a square looks the same every 90 deg).
+The paper's experiment 5 (after Cong et al. 2020): the PandaPush cost, object mass and friction
++-30 %, table friction +-90 %, object size with 2 mm Gaussian noise, in every rollout and in the
+world. Success: within 0.05 m and 0.17 rad of the goal pose, the yaw error taken modulo the
+object's symmetry (a square looks the same every 90 deg).
 
 Objects, all 5 cm tall (``object=`` "A".."E"):
 
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -32,10 +32,12 @@ import mujoco
 import numpy as np
 
 from mppi_gym.engines.base import Trajectory
-from mppi_gym.envs.base import asset_path
-from mppi_gym.envs.panda_push import OBJECT_START, PandaPushEnv, PandaPushTask, PushWeights
 from mppi_gym.randomization import Randomization
 from mppi_gym.robots import attach_robot, panda_spec
+from mppi_gym.settings import MjxSettings, WarpSettings
+from mppi_gym.tasks.base import asset_path
+from mppi_gym.tasks.checks import positive
+from mppi_gym.tasks.panda_push import OBJECT_START, PandaPushTask, PushWeights
 
 HALF_HEIGHT = 0.025  # every object is 5 cm tall, like PandaPush's block
 GOALS: tuple[tuple[float, float, float], ...] = (
@@ -108,7 +110,7 @@ def symmetric_yaw_error(error: Any, symmetry: int) -> Any:
 
 
 @dataclasses.dataclass(frozen=True)
-class PushObjectsWeights(PushWeights):
+class PaperPushObjectsWeights(PushWeights):
     """The paper's re-tuned weights for the five objects (footnote of section IV-C)."""
 
     robot_to_object: float = 5.0  # w_t
@@ -120,42 +122,56 @@ class PushObjectsWeights(PushWeights):
 
 
 @dataclasses.dataclass(frozen=True)
-class ObjectsWeights(PushWeights):
-    """PandaPush's weights (the paper's experiment 4) with a 3x heavier yaw term.
+class PushObjectsWeights(PushWeights):
+    """The default: PandaPush's weights (the paper's experiment 4) with a 3x heavier yaw term.
 
-    The paper re-tuned its weights for the five objects (:class:`PushObjectsWeights`); in this
-    MuJoCo scene those pushed object A home in 1 of 3 episodes at K = 128 and 2 of 4 at K = 500.
-    PandaPush's own weights push every object into place but leave the long B bar turned by
-    0.4-0.7 rad on rotated goals (5/10 on goal 1); w_Or = 6 turns it (10/10, same seeds).
+    In this MuJoCo scene the paper's re-tuned set (:class:`PaperPushObjectsWeights`) rarely
+    pushed object A home; PandaPush's own weights push every object into place but leave the
+    long B bar turned on rotated goals, which the heavier yaw term corrects
+    (benchmarks/NOTES.md).
     """
 
     object_yaw: float = 6.0
 
 
 class PandaPushObjectsTask(PandaPushTask):
-    """Planner side: the push cost with symmetric yaw error, per-object randomization.
+    """PandaPush with object A-E: the push cost with symmetric yaw error, per-object
+    randomization, success within a position and yaw tolerance.
 
-    Weights default to :class:`ObjectsWeights`; ``weights=PushObjectsWeights()`` gives the
-    paper's re-tuned set, any :class:`PushWeights` is accepted.
+    Weights default to :class:`PushObjectsWeights`; ``weights=PaperPushObjectsWeights()`` gives
+    the paper's re-tuned set, any :class:`PushWeights` is accepted.
+
+    Args:
+        object: "A".."E" (see the module docstring).
+        goal: 0, 1 or 2; None draws it from the episode's seed.
+        position_tolerance, yaw_tolerance: success thresholds [m, rad].
+        **kwargs: ``weights``, ``mppi``, ``randomization``, ``planner`` (see the base class).
     """
 
     model_file = "panda_push_objects/scene.xml"
     # A 0.48 s horizon (T = 12) instead of PandaPush's 0.32 s: the T shape's 45 deg turn needs
-    # the longer look-ahead (6/10 -> 9/10 pushes on goal 1, same seeds). K = 256 (act ~50 ms
-    # on two CPU cores): with 192, the triangle and the T shape end 3-4 of 30 pushes just
-    # outside the tolerance (5.5-6 cm), with 256 one of 60 (benchmarks/NOTES.md).
+    # the longer look-ahead; K = 256: with 192 the triangle and the T shape end some pushes just
+    # outside the tolerance (benchmarks/NOTES.md).
     default_mppi = dataclasses.replace(PandaPushTask.default_mppi, horizon=12, num_samples=256)
-    # PandaPush's solver loop, but the default (strict) buffer sizes: the T shape is two boxes,
-    # up to 16 contacts with the table alone.
-    engine_options: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        "warp": {"iterations": 5, "graph_conditional": False}, "mjx": {"iterations": 5}}
+    # PandaPush's solver loop, but buffers sized for every contact the model can make: the T
+    # shape is two boxes, up to 16 contacts with the table alone.
+    default_planner = dataclasses.replace(
+        PandaPushTask.default_planner,
+        warp=WarpSettings(iterations=5, graph_conditional=False), mjx=MjxSettings(iterations=5))
 
-    def __init__(self, object_name: str = "A", **kwargs: Any) -> None:
-        if object_name not in OBJECTS:
-            raise ValueError(f"object must be one of {', '.join(OBJECTS)}, got {object_name!r}")
-        self.object_name = object_name
-        self.object = OBJECTS[object_name]
-        kwargs.setdefault("weights", ObjectsWeights())
+    def __init__(self, object: str = "A", goal: int | None = None,
+                 position_tolerance: float = 0.05, yaw_tolerance: float = 0.17,
+                 **kwargs: Any) -> None:
+        if object not in OBJECTS:
+            raise ValueError(f"object must be one of {', '.join(OBJECTS)}, got {object!r}")
+        if goal is not None and goal not in range(len(GOALS)):
+            raise ValueError(f"goal must be 0, 1, 2 or None, got {goal!r}")
+        self.object_name = object
+        self.object = OBJECTS[object]
+        self.goal_index = goal
+        self.position_tolerance = positive("position_tolerance", position_tolerance)
+        self.yaw_tolerance = positive("yaw_tolerance", yaw_tolerance)
+        kwargs.setdefault("weights", PushObjectsWeights())
         geoms = ["object"] + [f"object{i}" for i in range(1, len(self.object.boxes))]
         kwargs.setdefault("randomization", Randomization(
             body_mass={"object": 0.3},
@@ -179,35 +195,12 @@ class PandaPushObjectsTask(PandaPushTask):
         terms["object_yaw"] = self.weights.object_yaw * jnp.abs(error)
         return terms
 
-
-class PandaPushObjectsEnv(PandaPushEnv):
-    """Gymnasium world of PandaPushObjects.
-
-    Args:
-        object: "A".."E" (see the module docstring).
-        goal: 0, 1 or 2; None draws it from the episode's seed.
-        position_tolerance, yaw_tolerance: success thresholds [m, rad].
-    """
-
-    task_class = PandaPushObjectsTask  # type: ignore[assignment]
-    task: PandaPushObjectsTask
-
-    def __init__(self, object: str = "A", goal: int | None = None,
-                 position_tolerance: float = 0.05, yaw_tolerance: float = 0.17,
-                 **kwargs: Any) -> None:
-        if goal is not None and goal not in range(len(GOALS)):
-            raise ValueError(f"goal must be 0, 1, 2 or None, got {goal!r}")
-        self.goal_index = goal
-        self.position_tolerance = float(position_tolerance)
-        self.yaw_tolerance = float(yaw_tolerance)
-        super().__init__(object_name=object, **kwargs)
-
     def draw_goal(self, rng: np.random.Generator) -> np.ndarray:
         index = self.goal_index if self.goal_index is not None else int(rng.integers(len(GOALS)))
         return np.array(GOALS[index], dtype=float)
 
-    def yaw_error(self, yaw: float) -> float:
-        return float(symmetric_yaw_error(yaw - self._goal[2], self.task.object.symmetry))
+    def yaw_error(self, yaw: float, goal: np.ndarray) -> float:
+        return float(symmetric_yaw_error(yaw - goal[2], self.object.symmetry))
 
     def is_done(self, dx: float, dy: float, dpsi: float) -> bool:
         return bool(np.hypot(dx, dy) <= self.position_tolerance

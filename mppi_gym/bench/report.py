@@ -1,0 +1,86 @@
+"""JSON reports that say where they were measured: date, command, machine, then the payload.
+
+:func:`write_report` writes a finished result once; :class:`IncrementalReport` rewrites its file
+after every row, so a run that crashes (or is killed) keeps the measurements it finished. Both
+write a temporary file and rename it over the target, so a reader never sees half a document.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mppi_gym.bench.provenance import machine_info, now_utc
+
+
+def jsonable(x: Any) -> Any:
+    """``json.dump``'s fallback: NumPy scalars and arrays, dataclasses, anything float-like.
+
+    Anything else becomes its ``str``: one odd value must not cost a report its measurements.
+    """
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return dataclasses.asdict(x)
+    if isinstance(x, Mapping):
+        return dict(x)
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def report_document(payload: Mapping[str, Any], command: str) -> dict[str, Any]:
+    """``{"date", "command", "machine", **payload}``; see :func:`machine_info` for machine."""
+    return {"date": now_utc(), "command": command, "machine": machine_info(), **payload}
+
+
+def write_json(path: str | os.PathLike[str], doc: Mapping[str, Any]) -> None:
+    """Write ``doc`` as indented JSON to ``path`` atomically, creating its folder."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2, default=jsonable) + "\n")
+    tmp.replace(target)
+
+
+def write_report(path: str | os.PathLike[str], payload: Mapping[str, Any], command: str) -> None:
+    """Write ``payload`` as JSON with the date, the machine and the command that made it."""
+    write_json(path, report_document(payload, command))
+
+
+class IncrementalReport:
+    """A report whose row lists grow; the file is rewritten after every :meth:`add`.
+
+    Args:
+        path: where the JSON goes.
+        payload: fields after date/command/machine; every list in it is a section rows can be
+            added to (e.g. ``{"engines": [...], "rollout": [], "agent": []}``).
+        command: the command line that made the report.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], payload: Mapping[str, Any],
+                 command: str) -> None:
+        self.path = Path(path)
+        self.doc = report_document(payload, command)
+        self.write()
+
+    def add(self, section: str, row: Mapping[str, Any]) -> None:
+        """Append ``row`` to the list ``section`` and rewrite the file."""
+        rows = self.doc.get(section)
+        if not isinstance(rows, list):
+            sections = [k for k, v in self.doc.items() if isinstance(v, list)]
+            raise KeyError(f"report has no row section {section!r}; sections: {sections}")
+        rows.append(dict(row))
+        self.write()
+
+    def write(self) -> None:
+        write_json(self.path, self.doc)

@@ -1,0 +1,176 @@
+"""One Gymnasium MuJoCo world for any :class:`~mppi_gym.tasks.Task`.
+
+The world is stepped by MuJoCo C from the task's own model: the planner's copies are the same
+MJCF, so MPPI and the world share one physics. Per episode the task draws the start state, goal
+and scene (:meth:`Task.sample_episode`) and keeps the record of success and metrics
+(:meth:`Task.episode_metrics`); this class only runs the loop.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
+from mppi_gym.engines.base import Trajectory, apply_edits
+from mppi_gym.envs.registry import resolve_task_class, task_options
+from mppi_gym.randomization import randomize_spec
+from mppi_gym.tasks.base import EpisodeMetrics, Task, asset_path
+
+__all__ = ["TaskEnv"]
+
+
+class TaskEnv(MujocoEnv):
+    """A task as a Gymnasium world.
+
+    ``observation = [qpos, qvel, goal, scene]`` (a float64 Box), ``reward = -cost`` of the step
+    just taken (the planner's own cost, on the world's state), ``terminated`` when the task's
+    metrics say the goal is reached (``info["goal_reached"]``, else ``info["is_success"]``),
+    ``info`` holds each cost term as ``cost_<name>``, ``is_success`` and the task's metrics.
+    Time limits come from the registration (``max_episode_steps``).
+
+    Args:
+        task: a Task instance, a Task class or ``"module:ClassName"``; a class is built with
+            ``task_kwargs``.
+        randomize_world: draw the world's own parameters from the task's randomization ranges
+            at every reset (the world then differs from every planner variant); None: the
+            task's default (``Task.randomize_world``).
+        render_mode, width, height: as in Gymnasium's MuJoCo envs.
+        **task_kwargs: the task's options (e.g. ``goal_pose=2``, ``weights=...``).
+
+    Register a task of your own with ``gymnasium.register("my/Task-v0",
+    entry_point="mppi_gym.envs:TaskEnv", kwargs={"task": MyTask}, max_episode_steps=200)``.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array", "depth_array"]}  # noqa: RUF012
+
+    def __init__(
+        self,
+        task: Task | type[Task] | str,
+        *,
+        randomize_world: bool | None = None,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        **task_kwargs: Any,
+    ) -> None:
+        if isinstance(task, Task):
+            if task_kwargs:
+                raise TypeError(f"task options {sorted(task_kwargs)} given with a built task "
+                                f"{type(task).__name__}; pass the class to build it with them")
+            self.task = task
+        else:
+            cls = resolve_task_class(task)
+            unknown = sorted(set(task_kwargs) - set(task_options(cls)))
+            if unknown:
+                raise TypeError(
+                    f"{cls.__name__} has no option {', '.join(map(repr, unknown))}; its options: "
+                    f"{', '.join(task_options(cls))}; the world's: randomize_world, "
+                    "render_mode, width, height")
+            self.task = cls(**task_kwargs)
+        if randomize_world is not None and not isinstance(randomize_world, bool):
+            raise TypeError(f"randomize_world must be True, False or None, got "
+                            f"{randomize_world!r}")
+        self.randomize_world = (self.task.randomize_world if randomize_world is None
+                                else randomize_world)
+        self.metadata = {**type(self).metadata,
+                         "render_fps": round(1.0 / self.task.control_dt)}
+        self._episode: Any = None
+        self._metrics: EpisodeMetrics | None = None
+        self._steps = 0
+        self._cost_terms = jax.jit(self.task.cost_terms)
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(self.task.obs_dim,), dtype=np.float64)
+        # MujocoEnv insists on an existing model path, but _initialize_simulation below builds
+        # the model from the task's spec (which need not come from one file).
+        MujocoEnv.__init__(
+            self,
+            asset_path(),
+            frame_skip=self.task.substeps,
+            observation_space=obs_space,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            default_camera_config=dict(self.task.camera),
+        )
+
+    # ------------------------------------------------------------------ simulation
+
+    def _compile(self, rng: np.random.Generator | None) -> mujoco.MjModel:
+        spec = self.task.spec()
+        if rng is not None:
+            randomize_spec(spec, self.task.randomization, rng)
+        model = spec.compile()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model
+
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        model = self._compile(None)
+        return model, mujoco.MjData(model)
+
+    def _swap_model(self, model: mujoco.MjModel) -> None:
+        self.model, self.data = model, mujoco.MjData(model)
+        renderer = self.mujoco_renderer
+        renderer.close()
+        renderer.model, renderer.data = self.model, self.data
+        renderer._viewers, renderer.viewer = {}, None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        gym.Env.reset(self, seed=seed)
+        if self.randomize_world and not self.task.randomization.empty:
+            self._swap_model(self._compile(self.np_random))
+        mujoco.mj_resetData(self.model, self.data)
+        obs = self.reset_model()
+        if self.render_mode == "human":
+            self.render()
+        return obs, self._get_reset_info()
+
+    def reset_model(self) -> np.ndarray:
+        episode = self.task.sample_episode(self.model, self.np_random)
+        apply_edits(self.model, self.task.scene_edits(self.model, episode.scene))
+        self.task.show_goal(self.model, self.data, episode.goal)
+        self.set_state(episode.qpos, episode.qvel)
+        self._episode = episode
+        self._steps = 0
+        self._metrics = self.task.episode_metrics(self.model, self.data, episode)
+        return self._get_obs()
+
+    def _get_obs(self) -> np.ndarray:
+        episode = self._episode
+        goal = episode.goal if episode is not None else np.zeros(self.task.goal_dim)
+        scene = episode.scene if episode is not None else np.zeros(self.task.scene_dim)
+        return self.task.make_obs(self.data.qpos, self.data.qvel, goal, scene)
+
+    def step(self, action: Any):
+        if self._metrics is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.task.nu,):
+            raise ValueError(f"action has shape {action.shape}, expected ({self.task.nu},)")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action holds NaN or inf: {action}")
+        self.do_simulation(action, self.frame_skip)
+        self._steps += 1
+        traj = Trajectory(
+            qpos=self.data.qpos[None, None].copy(), qvel=self.data.qvel[None, None].copy(),
+            sensordata=self.data.sensordata[None, None].copy(), layout=self.task.layout,
+        )
+        terms = {name: float(np.asarray(v)[0, 0]) for name, v in
+                 self._cost_terms(traj, jnp.asarray(action[None, None]),
+                                  jnp.asarray(self._episode.goal)).items()}
+        cost = float(sum(terms.values()))
+        info: dict[str, Any] = {f"cost_{name}": value for name, value in terms.items()}
+        info.update(self._metrics.step(self.model, self.data, self._steps * self.dt))
+        if "is_success" not in info:
+            raise KeyError(f"{type(self._metrics).__name__}.step returned no 'is_success'")
+        if self.render_mode == "human":
+            self.render()
+        # Episodes end when the goal is reached, even when success is denied (e.g. a contact).
+        terminated = bool(info.get("goal_reached", info["is_success"]))
+        return self._get_obs(), -cost, terminated, False, info

@@ -1,0 +1,257 @@
+"""A task is data plus a cost: everything the planner and the world need to know of it.
+
+The same MuJoCo model is the world (a Gymnasium env stepped by MuJoCo C, see
+:class:`mppi_gym.envs.TaskEnv`) and the planner's dynamics (K randomized copies in an engine).
+A :class:`Task` holds, for one problem: the model (:meth:`Task.spec`, whose MJCF declares the
+sensors the cost reads), the cost terms, the randomization ranges, the planner's defaults (MPPI
+and engine settings), and what the world needs: an episode sampler (start state, goal, scene)
+and the success metrics. Nothing here imports Gymnasium.
+
+The observation is what a real robot would measure::
+
+    obs = [qpos (nq), qvel (nv), goal (goal_dim), scene (scene_dim)]
+
+``scene`` carries task parameters that are not MuJoCo state (an obstacle layout drawn per
+episode); the planner writes them into its model copies through :meth:`Task.scene_edits`.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import os
+import warnings
+from collections.abc import Mapping
+from importlib import resources
+from typing import Any, ClassVar
+
+import jax
+import mujoco
+import numpy as np
+
+from mppi_gym.engines.base import FieldEdits, SensorLayout, Trajectory
+from mppi_gym.randomization import Randomization
+from mppi_gym.settings import MPPIConfig, PlannerSettings
+
+__all__ = ["Episode", "EpisodeMetrics", "ObsParts", "Task", "asset_path"]
+
+
+def asset_path(*parts: str) -> str:
+    """Absolute path of a file under ``mppi_gym/assets``."""
+    return str(resources.files("mppi_gym").joinpath("assets", *parts))
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsParts:
+    """An observation split into its parts: qpos (nq,), qvel (nv,), goal, scene."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    goal: np.ndarray
+    scene: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """How one episode of the world starts: qpos (nq,), qvel (nv,), goal (goal_dim,) and
+    scene (scene_dim,)."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    goal: np.ndarray
+    scene: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+
+class EpisodeMetrics(abc.ABC):
+    """The world's record of one episode: success and the task's metrics after every step.
+
+    A task makes one at every reset (:meth:`Task.episode_metrics`); the world calls
+    :meth:`step` after each control step and puts what it returns into ``info``.
+    """
+
+    @abc.abstractmethod
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, time: float) -> dict[str, Any]:
+        """``info`` entries after the step just taken, ``time`` seconds into the episode.
+
+        Must hold ``is_success`` (bool). ``goal_reached`` (bool), where given, ends the episode
+        (``terminated``) even when success is denied, e.g. after a contact; without it the
+        episode ends on success. Every other entry is a metric of the task.
+        """
+
+
+class Task(abc.ABC):
+    """One problem: model, cost, randomization, planner defaults, episodes and success.
+
+    A subclass sets the class attributes and implements :meth:`cost_terms`; a world also needs
+    :meth:`sample_episode` and :meth:`episode_metrics`. Weights are a frozen dataclass
+    (``Weights``) whose defaults are the paper's; pass another to the constructor.
+
+    Attributes:
+        model_file: the MJCF file, absolute or relative to ``mppi_gym/assets``; or override
+            :meth:`spec` to build the model in code (a URDF robot attached into a scene).
+        substeps: physics steps per control step.
+        goal_dim, scene_dim: sizes of the goal and scene parts of the observation.
+        Weights: the frozen dataclass of cost weights.
+        default_mppi: MPPI settings of this task.
+        default_randomization: ranges the planner's (and optionally the world's) variants come
+            from.
+        default_planner: how the planner's model copies differ from the world (MjOption and
+            compiler fields) and each engine's settings.
+        randomize_world: whether the world draws its own parameters from the randomization
+            ranges at every reset by default (``gym.make(id, randomize_world=...)`` overrides).
+        camera: the world's default camera (Gymnasium's ``default_camera_config``).
+
+    Args:
+        weights, mppi, randomization, planner: instead of the defaults above.
+    """
+
+    model_file: ClassVar[str]
+    substeps: ClassVar[int] = 1
+    goal_dim: ClassVar[int]
+    scene_dim: ClassVar[int] = 0
+    Weights: ClassVar[type]
+    default_mppi: ClassVar[MPPIConfig] = MPPIConfig()
+    default_randomization: ClassVar[Randomization] = Randomization()
+    default_planner: ClassVar[PlannerSettings] = PlannerSettings()
+    randomize_world: ClassVar[bool] = False
+    camera: ClassVar[Mapping[str, Any]] = {}
+
+    def __init__(
+        self,
+        *,
+        weights: Any = None,
+        mppi: MPPIConfig | None = None,
+        randomization: Randomization | None = None,
+        planner: PlannerSettings | None = None,
+    ) -> None:
+        name = type(self).__name__
+        self.weights = weights if weights is not None else self.Weights()
+        if not isinstance(self.weights, self.Weights):
+            raise TypeError(f"{name}: weights must be {self.Weights.__qualname__}, got "
+                            f"{type(self.weights).__name__}")
+        for label, value, cls in (("mppi", mppi, MPPIConfig),
+                                  ("randomization", randomization, Randomization),
+                                  ("planner", planner, PlannerSettings)):
+            if value is not None and not isinstance(value, cls):
+                raise TypeError(f"{name}: {label} must be a {cls.__name__}, got "
+                                f"{type(value).__name__}: {value!r}")
+        self.mppi = mppi if mppi is not None else self.default_mppi
+        self.randomization = (randomization if randomization is not None
+                              else self.default_randomization)
+        self.planner = planner if planner is not None else self.default_planner
+        try:
+            model = self.spec().compile()
+        except ValueError as err:
+            raise ValueError(f"the model of task {name} does not compile: {err}") from err
+        self.nq, self.nv, self.nu = model.nq, model.nv, model.nu
+        self.layout = SensorLayout.from_model(model)
+        self.control_dt = float(model.opt.timestep) * self.substeps
+
+    # ------------------------------------------------------------------ model
+
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh MjSpec of the task's model (nominal parameters)."""
+        path = self.model_file if os.path.isabs(self.model_file) else asset_path(self.model_file)
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"task model {path} does not exist (model_file is absolute "
+                                    "or relative to mppi_gym/assets; or override spec())")
+        try:
+            return mujoco.MjSpec.from_file(path)
+        except ValueError as err:
+            raise ValueError(f"task model {path} is not valid MJCF: {err}") from err
+
+    def planner_spec(self) -> mujoco.MjSpec:
+        """:meth:`spec` with the planner's compiler fields applied: its copies' source."""
+        spec = self.spec()
+        for key, value in self.planner.compiler.items():
+            setattr(spec.compiler, key, value)
+        return spec
+
+    def planner_randomization(self, varies_meshes: bool = True) -> Randomization:
+        """The ranges the planner's variants are drawn from, for an engine that can
+        (``varies_meshes``) or cannot vary mesh geometry between rollouts
+        (:attr:`Engine.varies_meshes`; MuJoCo Warp shares meshes between worlds).
+
+        The task's :attr:`randomization`; without ``varies_meshes`` mesh geoms keep their
+        nominal size (a warning says which) while masses, friction and primitive sizes vary.
+        """
+        rnd = self.randomization
+        if varies_meshes or not rnd.geom_size:
+            return rnd
+        spec = self.planner_spec()
+        meshes = [g for g in rnd.geom_size if spec.geom(g).type == mujoco.mjtGeom.mjGEOM_MESH]
+        if not meshes:
+            return rnd
+        warnings.warn(
+            f"{type(self).__name__}: this engine shares mesh geometry between rollouts, so the "
+            f"planner's variants keep the nominal size of mesh geoms {meshes}; their masses "
+            "and friction still vary", UserWarning, stacklevel=3)
+        sizes = {g: v for g, v in rnd.geom_size.items() if g not in meshes}
+        return dataclasses.replace(rnd, geom_size=sizes)
+
+    def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
+        """Model-field edits that put ``scene`` (scene_dim,) into a model copy (world and
+        planner alike); e.g. :func:`~mppi_gym.engines.base.primitive_geom_edits`."""
+        return {}
+
+    # ------------------------------------------------------------------ observation
+
+    @property
+    def obs_dim(self) -> int:
+        return self.nq + self.nv + self.goal_dim + self.scene_dim
+
+    def make_obs(self, qpos: np.ndarray, qvel: np.ndarray, goal: np.ndarray,
+                 scene: np.ndarray) -> np.ndarray:
+        """(obs_dim,) observation from its parts."""
+        return np.concatenate([qpos, qvel, goal, scene]).astype(np.float64)
+
+    def split_obs(self, obs: np.ndarray) -> ObsParts:
+        """Inverse of :meth:`make_obs` for one observation (obs_dim,)."""
+        obs = np.asarray(obs)
+        if obs.shape != (self.obs_dim,):
+            raise ValueError(f"observation has shape {obs.shape}, expected ({self.obs_dim},) "
+                             f"for task {type(self).__name__}")
+        a = self.nq
+        b = a + self.nv
+        c = b + self.goal_dim
+        return ObsParts(obs[:a], obs[a:b], obs[b:c], obs[c:])
+
+    # ------------------------------------------------------------------ cost
+
+    @abc.abstractmethod
+    def cost_terms(self, traj: Trajectory, controls: jax.Array,
+                   goal: jax.Array) -> Mapping[str, jax.Array]:
+        """Each cost term (K, T) of the trajectories (K, T, ...) under ``controls`` (K, T, nu),
+        for ``goal`` (goal_dim,); pure ``jax.numpy``, read from ``traj.sensor(name)``."""
+
+    def total_cost(self, traj: Trajectory, controls: jax.Array, goal: jax.Array) -> jax.Array:
+        """(K, T) sum of :meth:`cost_terms`."""
+        terms = list(self.cost_terms(traj, controls, goal).values())
+        total = terms[0]
+        for term in terms[1:]:
+            total = total + term
+        return total
+
+    # ------------------------------------------------------------------ the world's episodes
+
+    def sample_episode(self, model: mujoco.MjModel, rng: np.random.Generator) -> Episode:
+        """The start state, goal and scene of one episode, drawn from ``rng`` alone.
+
+        ``model`` is the world's (possibly randomized) model, e.g. for joint addresses or a
+        reachability check.
+        """
+        raise NotImplementedError(
+            f"{type(self).__name__} defines no sample_episode(model, rng): a planner needs only "
+            "the model and the cost, but a world (TaskEnv) needs its episodes")
+
+    def show_goal(  # noqa: B027 - optional hook: a task without a goal marker shows nothing
+        self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray
+    ) -> None:
+        """Put the world's goal marker (a site or mocap body) at ``goal``; default: none."""
+
+    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
+                        episode: Episode) -> EpisodeMetrics:
+        """A fresh record of one episode, made when the world has reset to ``episode``."""
+        raise NotImplementedError(
+            f"{type(self).__name__} defines no episode_metrics(model, data, episode): a world "
+            "(TaskEnv) needs success and metrics (see mppi_gym.tasks.ObstacleCourseMetrics)")

@@ -1,0 +1,212 @@
+"""PandaReach: the 7-DOF Panda reaching a random goal among five random obstacles.
+
+The paper's benchmark 2 (localPlannerBench, Panda): joint-velocity control at dt = 0.04 s, a
+goal for the flange drawn in the workspace and five spheres (radius 0.05-0.12 m) drawn in the
+same workspace, as localPlannerBench does, touching neither the arm at its start nor the goal.
+As for the point robot, the collision cost is the contact force on the obstacles (MuJoCo
+``contact`` sensors).
+Success: the end effector within 0.05 m of the goal without ever touching an obstacle.
+
+Observation (37,): qpos (7), qvel (7), goal (x, y, z), obstacles 5 x (x, y, z, radius).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mppi_gym.engines.base import FieldEdits, Trajectory, apply_edits, primitive_geom_edits
+from mppi_gym.robots import PANDA_HOME, attach_robot, panda_spec
+from mppi_gym.settings import MPPIConfig, PlannerSettings
+from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
+from mppi_gym.tasks.checks import positive, positive_range
+from mppi_gym.tasks.costs import contact_normal_force
+from mppi_gym.tasks.metrics import ObstacleCourseMetrics
+
+NUM_OBSTACLES = 5
+OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
+CONTACT_SENSORS = [f"contact_{name}" for name in OBSTACLES]
+# Goals are drawn in this box in front of the robot [m], at least MIN_GOAL_DISTANCE from the start.
+GOAL_LOW = np.array([0.3, -0.4, 0.25])
+GOAL_HIGH = np.array([0.65, 0.4, 0.7])
+MIN_GOAL_DISTANCE = 0.25
+# Obstacle centres are drawn in this box [m].
+OBSTACLE_LOW = np.array([0.1, -0.6, 0.1])
+OBSTACLE_HIGH = np.array([0.8, 0.6, 0.9])
+EE_SITE = "panda/ee"
+
+
+@dataclasses.dataclass(frozen=True)
+class ReachWeights:
+    """Distance of the end effector to the goal (per m), obstacle contact force (per N)."""
+
+    goal: float = 1.0
+    collision: float = 10.0
+
+
+class PandaReachTask(Task):
+    """PandaReach's model, cost, MPPI defaults, episodes and metrics.
+
+    Args:
+        radius_range: obstacle radius range [m].
+        goal_clearance: no obstacle comes within this distance [m] of the goal (beyond its
+            radius), so the goal stays reachable.
+        **kwargs: ``weights``, ``mppi``, ``randomization``, ``planner`` (see :class:`Task`).
+    """
+
+    model_file = "panda_reach/scene.xml"
+    substeps = 2
+    goal_dim = 3
+    scene_dim = 4 * NUM_OBSTACLES
+    Weights = ReachWeights
+    # K = 512 and a 0.4 s horizon (T = 10) reach fastest on two CPU cores with an act time
+    # within the paper's solver time (the alternatives tried: benchmarks/NOTES.md).
+    default_mppi = MPPIConfig(
+        num_samples=512, horizon=10, sigma=2.0, gamma=1.0, beta=1.0, eta_min=2.0,
+        eta_max=5.0, noise="halton", knots=3, num_variants=1,
+    )
+    # The base link has no joint: fused into the world it is one GPU kernel level fewer.
+    default_planner = PlannerSettings(compiler={"fusestatic": True})
+    camera: ClassVar[Mapping[str, Any]] = {
+        "distance": 2.2, "elevation": -25.0, "azimuth": 150.0,
+        "lookat": np.array([0.4, 0.0, 0.4])}
+    goal_radius = 0.05
+    # Velocity servos 3x stiffer than the model's default (which never saturates torque):
+    # reaching has no contact to be compliant in, and a stiff servo follows the plan at once.
+    servo_gains: tuple[float, ...] | None = (60.0, 60.0, 60.0, 60.0, 7.0, 7.0, 7.0)
+
+    def __init__(self, radius_range: tuple[float, float] = (0.05, 0.12),
+                 goal_clearance: float = 0.1, **kwargs: Any) -> None:
+        self.radius_range = positive_range("radius_range", radius_range)
+        self.goal_clearance = positive("goal_clearance", goal_clearance)
+        super().__init__(**kwargs)
+        self._ik_starts: np.ndarray | None = None
+
+    def spec(self) -> mujoco.MjSpec:
+        scene = mujoco.MjSpec.from_file(asset_path(self.model_file))
+        attach_robot(scene, panda_spec("none", "velocity", kv=self.servo_gains), prefix="panda/")
+        return scene
+
+    def cost_terms(self, traj: Trajectory, controls: jax.Array,
+                   goal: jax.Array) -> Mapping[str, jax.Array]:
+        w = self.weights
+        distance = jnp.linalg.norm(traj.sensor("ee_pos") - goal, axis=-1)
+        force = contact_normal_force(traj, CONTACT_SENSORS)
+        return {"goal": w.goal * distance, "collision": w.collision * force}
+
+    def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
+        obstacles = np.asarray(scene, dtype=float).reshape(NUM_OBSTACLES, 4)
+        size = np.column_stack([obstacles[:, 3], np.zeros((NUM_OBSTACLES, 2))])
+        return primitive_geom_edits(model, OBSTACLES, obstacles[:, :3], size)
+
+    # ------------------------------------------------------------------ episodes
+
+    def sample_episode(self, model: mujoco.MjModel, rng: np.random.Generator) -> Episode:
+        for _ in range(100):
+            qpos = PANDA_HOME + rng.uniform(-0.05, 0.05, 7)
+            start = self._ee_position(model, qpos)
+            goal = rng.uniform(GOAL_LOW, GOAL_HIGH)
+            if np.linalg.norm(goal - start) < MIN_GOAL_DISTANCE:
+                continue
+            obstacles: list[np.ndarray] = []
+            while len(obstacles) < NUM_OBSTACLES:
+                r = rng.uniform(*self.radius_range)
+                centre = rng.uniform(OBSTACLE_LOW, OBSTACLE_HIGH)
+                # The goal must stay reachable: no obstacle within a hand's width of it.
+                if np.linalg.norm(centre - goal) < r + self.goal_clearance:
+                    continue
+                obstacles.append(np.array([*centre, r]))
+            scene = np.concatenate(obstacles)
+            layout = self.with_scene(model, scene)
+            # None may touch the arm at the start, and the goal must be reachable without one.
+            if (not self.obstacle_contacts(layout, qpos)
+                    and self.goal_is_reachable(layout, goal)):
+                return Episode(qpos, np.zeros(7), goal, scene)
+        raise RuntimeError("could not draw a start, goal and obstacles that do not touch and "
+                           "leave the goal reachable")
+
+    @staticmethod
+    def _ee_position(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+        data = mujoco.MjData(model)
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        return data.site(EE_SITE).xpos.copy()
+
+    def with_scene(self, model: mujoco.MjModel, scene: np.ndarray
+                   ) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """A copy of ``model`` with the obstacles of ``scene``, and data for it."""
+        copy = model.__copy__()
+        apply_edits(copy, self.scene_edits(copy, scene))
+        return copy, mujoco.MjData(copy)
+
+    @staticmethod
+    def obstacle_contacts(layout: tuple[mujoco.MjModel, mujoco.MjData],
+                          qpos: np.ndarray) -> int:
+        """Contacts of the arm at ``qpos`` with the obstacles of ``layout``."""
+        model, data = layout
+        data.qpos[:] = qpos
+        mujoco.mj_forward(model, data)
+        obstacles = {model.geom(name).id for name in OBSTACLES}
+        return sum(int(c.geom1 in obstacles or c.geom2 in obstacles)
+                   for c in data.contact[: data.ncon])
+
+    def goal_is_reachable(self, layout: tuple[mujoco.MjModel, mujoco.MjData],
+                          goal: np.ndarray) -> bool:
+        """Whether some arm configuration puts the flange within 0.8 goal radii of ``goal``
+        without touching an obstacle (damped least-squares IK from fixed restarts).
+
+        Without this check about one layout in a hundred has no such configuration at all,
+        and no planner could succeed there. The restarts are fixed, so the episode's own
+        random stream is untouched and every layout that passes is the one drawn before.
+        """
+        model, data = layout
+        low, high = model.jnt_range[:7, 0], model.jnt_range[:7, 1]
+        if self._ik_starts is None:
+            # Home, then fixed draws over the joint ranges (their own generator).
+            fixed = np.random.default_rng(0).uniform(low, high, (23, 7))
+            self._ik_starts = np.vstack([PANDA_HOME, fixed])
+        ee = model.site(EE_SITE).id
+        jac = np.zeros((3, model.nv))
+        for start in self._ik_starts:
+            data.qpos[:7] = start
+            for _ in range(100):
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_comPos(model, data)
+                error = goal - data.site_xpos[ee]
+                if np.linalg.norm(error) < 0.5 * self.goal_radius:
+                    break
+                mujoco.mj_jacSite(model, data, jac, None, ee)
+                step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * np.eye(3), error)
+                data.qpos[:7] = np.clip(data.qpos[:7] + 0.5 * step[:7], low, high)
+            mujoco.mj_kinematics(model, data)
+            close = np.linalg.norm(goal - data.site_xpos[ee]) < 0.8 * self.goal_radius
+            if close and not self.obstacle_contacts(layout, data.qpos.copy()):
+                return True
+        return False
+
+    # ------------------------------------------------------------------ world
+
+    def show_goal(self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray) -> None:
+        data.mocap_pos[0] = goal
+
+    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
+                        episode: Episode) -> EpisodeMetrics:
+        obstacles = [model.geom(name).id for name in OBSTACLES]
+        arm = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
+               and (model.geom_contype[g] or model.geom_conaffinity[g])]
+        ee = model.site(EE_SITE).id
+
+        def clearance(d: mujoco.MjData) -> float:
+            """Smallest arm-obstacle distance [m] (negative: penetration)."""
+            return float(min(mujoco.mj_geomDistance(model, d, geom, other, 1.0, None)
+                             for geom in obstacles for other in arm))
+
+        return ObstacleCourseMetrics(data, episode.goal, self.goal_radius,
+                                     position=lambda d: d.site_xpos[ee],
+                                     clearance=clearance, contact_sensors=CONTACT_SENSORS)

@@ -1,0 +1,139 @@
+"""PointNav: the paper's 3-DOF holonomic point robot among five random obstacles (benchmark 1).
+
+Velocity control of x, y and yaw (at most 1.5 m/s, rad/s per axis). Each episode puts the goal
+``goal_distance`` from the start in a random direction and five cylinders (radius in
+``radius_range``) at random between them, covering neither. The collision cost is the
+simulator's contact force on the obstacles (MuJoCo ``contact`` sensors), as in the paper.
+Success: within 0.1 m of the goal without ever touching an obstacle.
+
+Observation (23,): qpos (x, y, yaw), qvel (3), goal (x, y), obstacles 5 x (x, y, radius).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mppi_gym.engines.base import FieldEdits, Trajectory, primitive_geom_edits
+from mppi_gym.settings import MPPIConfig
+from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
+from mppi_gym.tasks.checks import positive, positive_range
+from mppi_gym.tasks.costs import contact_normal_force
+from mppi_gym.tasks.metrics import ObstacleCourseMetrics
+
+NUM_OBSTACLES = 5
+OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
+CONTACT_SENSORS = [f"contact_{name}" for name in OBSTACLES]
+OBSTACLE_HALF_HEIGHT = 0.25
+ROBOT_RADIUS = 0.15
+
+
+@dataclasses.dataclass(frozen=True)
+class PointNavWeights:
+    """Cost weights: distance to the goal (per metre) and obstacle contact force (per newton)."""
+
+    goal: float = 1.0
+    collision: float = 10.0
+
+
+class PointNavTask(Task):
+    """PointNav's model, cost, MPPI defaults, episodes and metrics.
+
+    Args:
+        goal_distance: start-to-goal distance [m].
+        radius_range: obstacle radius range [m].
+        lateral_spread: obstacles lie within this distance [m] of the start-goal line.
+        **kwargs: ``weights``, ``mppi``, ``randomization``, ``planner`` (see :class:`Task`).
+    """
+
+    model_file = "point_nav/point_nav.xml"
+    substeps = 1
+    goal_dim = 2
+    scene_dim = 3 * NUM_OBSTACLES
+    Weights = PointNavWeights
+    default_mppi = MPPIConfig(
+        num_samples=256, horizon=16, sigma=(1.0, 1.0, 0.3), gamma=1.0, beta=1.0,
+        eta_min=5.0, eta_max=10.0, noise="halton", knots=4, num_variants=1,
+    )
+    camera: ClassVar[Mapping[str, Any]] = {"distance": 7.0, "elevation": -60.0,
+                                           "lookat": np.array([0.0, 0.0, 0.0])}
+    goal_radius = 0.1  # success distance [m]
+
+    def __init__(self, goal_distance: float = 3.5,
+                 radius_range: tuple[float, float] = (0.2, 0.5),
+                 lateral_spread: float = 0.8, **kwargs: Any) -> None:
+        self.goal_distance = positive("goal_distance", goal_distance)
+        self.radius_range = positive_range("radius_range", radius_range)
+        self.lateral_spread = positive("lateral_spread", lateral_spread)
+        super().__init__(**kwargs)
+
+    def cost_terms(self, traj: Trajectory, controls: jax.Array,
+                   goal: jax.Array) -> Mapping[str, jax.Array]:
+        w = self.weights
+        position = traj.sensor("robot_pos")[..., :2]
+        goal_distance = jnp.linalg.norm(position - goal, axis=-1)
+        # The robot has no z joint: only the obstacles' normal forces are well defined.
+        force = contact_normal_force(traj, CONTACT_SENSORS)
+        return {"goal": w.goal * goal_distance, "collision": w.collision * force}
+
+    def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
+        obstacles = np.asarray(scene, dtype=float).reshape(NUM_OBSTACLES, 3)
+        h = np.full(NUM_OBSTACLES, OBSTACLE_HALF_HEIGHT)
+        pos = np.column_stack([obstacles[:, :2], h])
+        size = np.column_stack([obstacles[:, 2], h, np.zeros(NUM_OBSTACLES)])
+        return primitive_geom_edits(model, OBSTACLES, pos, size)
+
+    def sample_episode(self, model: mujoco.MjModel, rng: np.random.Generator) -> Episode:
+        angle = rng.uniform(-np.pi, np.pi)
+        direction = np.array([np.cos(angle), np.sin(angle)])
+        normal = np.array([-direction[1], direction[0]])
+        start = np.zeros(2)
+        goal = start + self.goal_distance * direction
+        obstacles: list[np.ndarray] = []
+        tries = 0
+        while len(obstacles) < NUM_OBSTACLES:
+            tries += 1
+            if tries % 10_000 == 0:
+                # The first obstacles can leave no room for the rest (big radii, a narrow
+                # corridor): start the layout again rather than fail the episode.
+                obstacles.clear()
+            if tries > 200_000:
+                raise RuntimeError("could not place the obstacles; widen lateral_spread or "
+                                   "shrink radius_range")
+            r = rng.uniform(*self.radius_range)
+            along = rng.uniform(0.0, self.goal_distance)
+            centre = (start + along * direction
+                      + rng.uniform(-self.lateral_spread, self.lateral_spread) * normal)
+            # Neither start nor goal may be covered (with room for the robot), and any two
+            # obstacles leave a gap the robot fits through.
+            keep_clear = r + ROBOT_RADIUS + 0.15
+            if min(np.linalg.norm(centre - start), np.linalg.norm(centre - goal)) < keep_clear:
+                continue
+            if any(np.linalg.norm(centre - o[:2]) < r + o[2] + 2 * ROBOT_RADIUS + 0.1
+                   for o in obstacles):
+                continue
+            obstacles.append(np.array([*centre, r]))
+        qpos = np.array([start[0], start[1], 0.0])
+        return Episode(qpos, np.zeros(3), goal, np.concatenate(obstacles))
+
+    def show_goal(self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray) -> None:
+        model.site("goal").pos[:2] = goal
+
+    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
+                        episode: Episode) -> EpisodeMetrics:
+        obstacles = episode.scene.reshape(NUM_OBSTACLES, 3)
+
+        def clearance(d: mujoco.MjData) -> float:
+            gaps = (np.linalg.norm(obstacles[:, :2] - d.qpos[:2], axis=1)
+                    - obstacles[:, 2] - ROBOT_RADIUS)
+            return float(gaps.min())
+
+        return ObstacleCourseMetrics(data, episode.goal, self.goal_radius,
+                                     position=lambda d: d.qpos[:2], clearance=clearance,
+                                     contact_sensors=CONTACT_SENSORS)
