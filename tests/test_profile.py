@@ -9,8 +9,8 @@ import pytest
 
 pytest.importorskip("mujoco_warp")
 
-from mppi_gym.cli import main  # noqa: E402
-from mppi_gym.engines.warp import WarpEngine  # noqa: E402
+from mppi_gym.cli import main
+from mppi_gym.engines.warp import WarpEngine
 
 
 def test_profile_writes_every_variant_and_the_acts_stages(tmp_path, capsys):
