@@ -63,13 +63,7 @@ def _bench(tmp_path, *argv: str) -> tuple[int, dict]:
 def _warp_engine_or_skip() -> None:
     pytest.importorskip("warp", reason="warp-lang is not installed")
     pytest.importorskip("mujoco_warp", reason="mujoco-warp is not installed")
-    try:
-        cls = engine_class("warp")
-    except ImportError as err:
-        pytest.skip(f"the warp engine does not import: {err}")
-    if getattr(cls, "Settings", None) is not WarpSettings:
-        pytest.skip("the warp engine does not take WarpSettings yet (mppi_gym/engines/warp/ is "
-                    "being rewritten); re-run tests/test_bench.py::test_warp_on_cpu_matches_mujoco")
+    assert engine_class("warp").Settings is WarpSettings
 
 
 # --------------------------------------------------------------------------- the command
@@ -176,6 +170,7 @@ def test_variants_add_rows_over_the_engine_options():
     assert variant_spec("warp[16:64]:warp.nconmax=16,warp.njmax=64") == (
         "warp[16:64]", "warp", ("nconmax=16", "njmax=64"))
     assert variant_spec("gpu1:warp.device=cuda:1") == ("gpu1", "warp", ("device=cuda:1",))
+    pytest.importorskip("mujoco_warp", reason="the rows below need the warp engine installed")
     rows, reference = engine_variants(
         ["mujoco", "warp"], [("warp", "device=cpu"), ("mujoco", "nthread=2")], [spec])
     assert [v.label for v in rows] == ["mujoco", "warp", "levels"]
@@ -195,10 +190,6 @@ def test_variants_add_rows_over_the_engine_options():
 
 
 def test_agent_rows_time_act_next_to_the_bare_rollout(tmp_path):
-    import mppi_gym
-
-    if not hasattr(mppi_gym, "make_task"):
-        pytest.skip("mppi_gym.make_task (the task registry) is not there yet")
     code, doc = _bench(tmp_path, "--no-push", "--engines", "mujoco", "--ks", "16",
                        "--repeats", "2", "--agent", "mppi_gym/PointNav-v0",
                        "--agent-horizon", "4")
