@@ -233,8 +233,19 @@ _SAMEFRAME = {"geom_pos": "geom_sameframe", "geom_quat": "geom_sameframe",
               "site_pos": "site_sameframe", "site_quat": "site_sameframe"}
 
 
+# Fields that place or size a geom. MuJoCo's midphase prunes geom pairs with bounding-volume
+# trees built at compile time from the compiled placements: after an edit of these, a geom moved
+# or grown into another goes unseen (no contact, no warning), so edits of them turn it off.
+_GEOM_PLACEMENT = frozenset({"geom_pos", "geom_quat", "geom_size", "geom_rbound", "geom_aabb"})
+
+
 def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> None:
-    """Write ``edits`` into one MjModel in place, checking field names and shapes."""
+    """Write ``edits`` into one MjModel in place, checking field names and shapes.
+
+    An edit that moves or resizes geoms also disables MuJoCo's midphase
+    (``mjDSBL_MIDPHASE``) in ``model``, whose bounding-volume trees still hold the compiled
+    placements and would hide the edited geoms' contacts.
+    """
     for field, (index, values) in edits.items():
         if not hasattr(model, field):
             raise ValueError(f"MjModel has no field {field!r}; see mujoco.MjModel for the names")
@@ -242,6 +253,8 @@ def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> None:
         getattr(model, field)[index] = np.asarray(values)
         if field in _SAMEFRAME:
             getattr(model, _SAMEFRAME[field])[index] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+        if field in _GEOM_PLACEMENT:
+            model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
 
 
 def copies_with_solver_iterations(variants: Sequence[mujoco.MjModel], iterations: int | None,

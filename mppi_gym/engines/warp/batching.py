@@ -24,6 +24,7 @@ from mppi_gym.engines.warp import _mjw
 
 __all__ = [
     "baked_fields",
+    "clear_neutral_flags",
     "engine_copies",
     "put_batched",
     "put_on_cpu",
@@ -49,9 +50,15 @@ def engine_copies(variants: Sequence[mujoco.MjModel], iterations: int | None,
     """The engine's own copies of ``variants``: its solver iterations (None keeps the model's),
     and the disable flags MuJoCo Warp rejects but acts as if set cleared."""
     copies = copies_with_solver_iterations(variants, iterations, ls_iterations)
-    for m in copies:
-        m.opt.disableflags &= ~_NEUTRAL_DISABLE
+    clear_neutral_flags(copies)
     return copies
+
+
+def clear_neutral_flags(models: Sequence[mujoco.MjModel]) -> None:
+    """Clear, in place, the disable flags MuJoCo Warp rejects but acts as if set (an edit that
+    moves geoms sets the midphase flag again: see ``engines.base.apply_edits``)."""
+    for m in models:
+        m.opt.disableflags &= ~_NEUTRAL_DISABLE
 
 
 def put_on_cpu(variants: Sequence[mujoco.MjModel]) -> list[Any]:

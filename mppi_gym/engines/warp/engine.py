@@ -314,6 +314,7 @@ class WarpEngine(Engine):
         self._check_open()
         for m in self._mj_copies:
             apply_edits(m, edits)
+        batching.clear_neutral_flags(self._mj_copies)
         cpu_models = batching.put_on_cpu(self._mj_copies)
         baked = batching.baked_fields(cpu_models[0])
         with wp.ScopedDevice(self._device):
