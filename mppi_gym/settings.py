@@ -1,9 +1,8 @@
 """Typed, frozen settings: MPPI, each engine's, and a task's planner settings.
 
-Every class here is a frozen dataclass that checks its fields where it is written: an unknown
-field name raises a TypeError that lists the valid ones, a value of the wrong type or out of range
-raises with the value and what to pass instead. Nothing here imports the rest of the package, so
-tasks, engines and agents can all depend on it.
+Each class is a frozen dataclass that checks its fields where it is written: an unknown name
+raises a TypeError listing the valid ones, a wrong type or range the value and what to pass.
+Nothing here imports the rest of the package.
 
     MPPIConfig(num_samples=1024, horizon=8)        # the planner's sampling settings
     WarpSettings(iterations=5, nconmax=16)         # one engine's settings
@@ -11,8 +10,7 @@ tasks, engines and agents can all depend on it.
                     compiler={"fusestatic": True}, # MjSpec compiler fields
                     warp=WarpSettings(iterations=5))  # and per-engine settings
 
-:func:`replace_from_strings` turns ``KEY=VALUE`` strings (the CLI's ``--engine-option``) into
-the same objects, converting each value to its field's type.
+:func:`replace_from_strings` reads ``KEY=VALUE`` strings (``--engine-option``) into them.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ One control step::
     beta <- 0.9 beta if eta > eta_max; 1.2 beta if eta < eta_min
     U* = sum_k w_k V_k;  apply u*_0;  U <- [u*_1, ..., u*_{T-1}, u*_{T-1}]
 
-The formulas are pure functions (tested against hand computations); :class:`MPPIAgent` holds the
+The formulas are pure functions (:mod:`mppi_gym.agents.formulas`); :class:`MPPIAgent` holds the
 warm start, the fixed noise and an engine with domain-randomized model variants.
 """
 
@@ -26,6 +26,14 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from mppi_gym.agents.formulas import (
+    discounted_cost,
+    effective_sample_size,
+    importance_weights,
+    perturb,
+    time_shift,
+    update_beta,
+)
 from mppi_gym.agents.sampling import sample_noise
 from mppi_gym.engines import Engine, State, Trajectory, engine_class, resolve_engine
 from mppi_gym.engines.base import apply_options
@@ -33,60 +41,9 @@ from mppi_gym.randomization import Randomization, make_variants
 from mppi_gym.settings import ENGINE_SETTINGS, MPPIConfig
 from mppi_gym.tasks.base import Task
 
-__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "jit_update",
-           "planner_variants"]
-
-
-# --------------------------------------------------------------------------- pure formulas
-
-
-def discounted_cost(costs: jax.Array, gamma: float) -> jax.Array:
-    """S_k = sum_t gamma^t c_{k,t}: (K, T) per-step costs -> (K,) rollout costs."""
-    discount = gamma ** jnp.arange(costs.shape[-1], dtype=costs.dtype)
-    return jnp.sum(costs * discount, axis=-1)
-
-
-def importance_weights(costs: jax.Array, beta: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Weights w (K,) summing to one and eta, from rollout costs S (K,).
-
-    w_k = exp(-(S_k - rho) / beta) / eta with rho = min_k S_k. A rollout whose cost is NaN or
-    infinite gets weight zero; if no rollout is finite, w is all zero and eta is zero.
-    """
-    finite = jnp.isfinite(costs)
-    rho = jnp.min(jnp.where(finite, costs, jnp.inf))
-    unnormalised = jnp.where(finite, jnp.exp(-(jnp.where(finite, costs, rho) - rho) / beta), 0.0)
-    eta = jnp.sum(unnormalised)
-    weights = jnp.where(eta > 0, unnormalised / jnp.where(eta > 0, eta, 1.0), 0.0)
-    return weights, eta
-
-
-def update_beta(beta: jax.Array, eta: jax.Array, eta_min: float, eta_max: float) -> jax.Array:
-    """beta <- 0.9 beta if eta > eta_max; 1.2 beta if eta < eta_min; else unchanged."""
-    return jnp.where(eta > eta_max, 0.9 * beta, jnp.where(eta < eta_min, 1.2 * beta, beta))
-
-
-def time_shift(plan: jax.Array) -> jax.Array:
-    """[u_1, ..., u_{T-1}, u_{T-1}] from a (T, nu) plan [u_0, ..., u_{T-1}]."""
-    return jnp.concatenate([plan[1:], plan[-1:]], axis=0)
-
-
-def perturb(
-    plan: jax.Array,
-    noise: jax.Array,
-    low: jax.Array,
-    high: jax.Array,
-    brake_index: int | None,
-) -> jax.Array:
-    """V = clip(U + E) (K, T, nu); sample ``brake_index`` (if any) is the all-zero sequence."""
-    controls = jnp.clip(plan[None] + noise, low, high)
-    if brake_index is not None:
-        controls = controls.at[brake_index].set(jnp.clip(jnp.zeros_like(plan), low, high))
-    return controls
-
-
-def effective_sample_size(weights: jax.Array) -> jax.Array:
-    """1 / sum_k w_k^2: how many samples carry the update (1..K)."""
-    return 1.0 / jnp.maximum(jnp.sum(weights**2), 1e-30)
+__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "discounted_cost",
+           "effective_sample_size", "importance_weights", "jit_update", "perturb",
+           "planner_variants", "time_shift", "update_beta"]
 
 
 # --------------------------------------------------------------------------- the agent
