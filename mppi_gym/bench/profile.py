@@ -31,6 +31,7 @@ import numpy as np
 from mppi_gym.bench.agents import agent_config
 from mppi_gym.bench.provenance import machine_info, now_utc
 from mppi_gym.bench.report import write_json
+from mppi_gym.bench.timing import time_calls
 from mppi_gym.settings import WarpSettings, replace_from_strings
 
 __all__ = ["add_profile_command", "profile_agent", "profile_engine"]
@@ -55,12 +56,7 @@ class StageClock:
 
 
 def _timed_ms(fn: Callable[[], Any], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return _median_ms(times)
+    return statistics.median(time_calls(fn, repeats))
 
 
 def _warp_engine(task: Any, k: int, settings: WarpSettings) -> Any:

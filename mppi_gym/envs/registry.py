@@ -19,8 +19,8 @@ if TYPE_CHECKING:
     from mppi_gym.agents.mppi import MPPIAgent
     from mppi_gym.tasks.base import Task
 
-__all__ = ["TASKS", "TaskSpec", "make_agent", "make_task", "register_tasks", "resolve_task_class",
-           "task_options", "task_spec"]
+__all__ = ["TASKS", "TaskSpec", "build_task", "make_agent", "make_task", "register_tasks",
+           "resolve_task_class", "task_options", "task_spec"]
 
 ENTRY_POINT = "mppi_gym.envs.task_env:TaskEnv"
 
@@ -98,17 +98,22 @@ def task_options(cls: type) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def build_task(task: type[Task] | str, kwargs: Mapping[str, Any], context: str = "") -> Task:
+    """``task`` (a class or ``"module:ClassName"``) built with ``kwargs``; an option the class
+    does not take raises a TypeError listing the ones it does (``context`` ends the message)."""
+    cls = resolve_task_class(task)
+    unknown = sorted(set(kwargs) - set(task_options(cls)))
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no option {', '.join(map(repr, unknown))}; its "
+                        f"options: {', '.join(task_options(cls))}{context}")
+    return cls(**kwargs)
+
+
 def make_task(env_id: str, **kwargs: Any) -> Task:
     """The task of a registered id, built with the id's options and ``kwargs`` over them (as
     ``gym.make(env_id, **kwargs)`` would build it), without building a world."""
     spec = task_spec(env_id)
-    cls = resolve_task_class(spec.task)
-    unknown = sorted(set(kwargs) - set(task_options(cls)))
-    if unknown:
-        raise TypeError(f"{env_id}: {cls.__name__} has no option "
-                        f"{', '.join(map(repr, unknown))}; its options: "
-                        f"{', '.join(task_options(cls))}")
-    return cls(**{**spec.kwargs, **kwargs})
+    return build_task(spec.task, {**spec.kwargs, **kwargs}, context=f" ({env_id})")
 
 
 def make_agent(env: gym.Env | str, *, engine: str = "auto", settings: Any = None,

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from mppi_gym.engines.base import Trajectory, apply_edits
-from mppi_gym.envs.registry import resolve_task_class, task_options
+from mppi_gym.envs.registry import build_task
 from mppi_gym.randomization import randomize_spec
 from mppi_gym.tasks.base import EpisodeMetrics, Task, asset_path
 
@@ -66,14 +66,8 @@ class TaskEnv(MujocoEnv):
                                 f"{type(task).__name__}; pass the class to build it with them")
             self.task = task
         else:
-            cls = resolve_task_class(task)
-            unknown = sorted(set(task_kwargs) - set(task_options(cls)))
-            if unknown:
-                raise TypeError(
-                    f"{cls.__name__} has no option {', '.join(map(repr, unknown))}; its options: "
-                    f"{', '.join(task_options(cls))}; the world's: randomize_world, "
-                    "render_mode, width, height")
-            self.task = cls(**task_kwargs)
+            self.task = build_task(task, task_kwargs, context="; the world's: "
+                                   "randomize_world, render_mode, width, height")
         if randomize_world is not None and not isinstance(randomize_world, bool):
             raise TypeError(f"randomize_world must be True, False or None, got "
                             f"{randomize_world!r}")
