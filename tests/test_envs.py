@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+import mppi_gym
 from mppi_gym.agents import MPPIAgent
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
@@ -112,3 +113,19 @@ def test_point_nav_layouts_never_box_themselves_in():
     env.close()
     with pytest.raises(RuntimeError, match="could not place the obstacles"):
         gym.make("mppi_gym/PointNav-v0", radius_range=(2.0, 2.0)).reset(seed=0)
+
+
+def test_bad_task_options_are_named_with_the_valid_ones():
+    with pytest.raises(TypeError, match=r"PointNavTask has no option 'goal_distanse'; its "
+                                         r"options: goal_distance, radius_range"):
+        gym.make("mppi_gym/PointNav-v0", goal_distanse=2.0)
+    with pytest.raises(TypeError, match=r"no option 'colour'.*\(mppi_gym/PandaPush-v0\)"):
+        mppi_gym.make_task("mppi_gym/PandaPush-v0", colour="red")
+    with pytest.raises(TypeError, match=r"goal_distance must be a number, got 'far'"):
+        gym.make("mppi_gym/PointNav-v0", goal_distance="far")
+    with pytest.raises(TypeError, match=r"radius_range must be a pair \(low, high\)"):
+        gym.make("mppi_gym/PointNav-v0", radius_range=0.3)
+    with pytest.raises(ValueError, match="lateral_spread must be > 0, got -1"):
+        gym.make("mppi_gym/PointNav-v0", lateral_spread=-1)
+    with pytest.raises(TypeError, match="randomization must be a Randomization, got dict"):
+        gym.make("mppi_gym/PointNav-v0", randomization={"body_mass": {}})
