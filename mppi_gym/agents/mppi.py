@@ -104,6 +104,10 @@ class PlanDiagnostics:
         weights: (K,) importance weights.
         controls: (K, T, nu) sampled control sequences V.
         rollouts: the K trajectories (for drawing).
+        plan: (T, nu) NumPy array, the plan U* = sum_k w_k V_k clipped to the control range
+            (before the shift): ``plan[i]`` is meant for control step i from the observation,
+            so ``plan[0]`` is the action returned. The brake action repeated when no rollout
+            had a finite cost. A host copy, valid after the next ``act`` too.
     """
 
     eta: float
@@ -117,6 +121,7 @@ class PlanDiagnostics:
     weights: Any
     controls: Any
     rollouts: Trajectory
+    plan: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -252,13 +257,15 @@ class MPPIAgent:
         finite = jnp.isfinite(rollout_costs)
         next_controls = perturb(time_shift(best), noise, self.low, self.high, self._brake_index)
         action = jnp.clip(best[0], self.low, self.high)
+        plan = jnp.clip(best, self.low, self.high)  # (T, nu) U*; plan[0] == action
         scalars = jnp.stack([
             beta, eta, jnp.min(jnp.where(finite, rollout_costs, jnp.inf)),
             effective_sample_size(weights), jnp.sum(finite), jnp.sum(diverged),
         ]).astype(action.dtype)
         return {
-            # (nu + 6,): action, beta, eta, min cost, ESS, numbers of finite and diverged costs
-            "host": jnp.concatenate([action, scalars]),
+            # (nu + 6 + T nu,): action, beta, eta, min cost, ESS, numbers of finite and
+            # diverged costs, then the plan U* row by row
+            "host": jnp.concatenate([action, scalars, plan.ravel()]),
             "next_controls": next_controls,
             "next_beta": update_beta(beta, eta, cfg.eta_min, cfg.eta_max),
             "costs": rollout_costs,
@@ -305,7 +312,8 @@ class MPPIAgent:
         if timer is not None:
             _mark(timer, "host", t)
         action = host[: self.nu]
-        beta, eta, min_cost, ess, num_finite, num_diverged = host[self.nu:]
+        beta, eta, min_cost, ess, num_finite, num_diverged = host[self.nu:self.nu + 6]
+        plan = host[self.nu + 6:].reshape(self.config.horizon, self.nu)
         num_finite, num_diverged = int(num_finite), int(num_diverged)
         if num_finite == 0:
             if num_diverged == self.config.num_samples:
@@ -319,6 +327,7 @@ class MPPIAgent:
             warnings.warn(f"{why}. Returning the brake action and resetting the plan.",
                           RuntimeWarning, stacklevel=3)
             action = np.clip(np.zeros(self.nu), self.low, self.high)
+            plan = np.tile(action, (self.config.horizon, 1))
             self._plans.pop(slot, None)
         else:
             self._plans[slot] = WarmStart(out["next_controls"], out["next_beta"])
@@ -327,7 +336,7 @@ class MPPIAgent:
             plan_time_s=time.perf_counter() - start, num_finite=num_finite,
             num_diverged=num_diverged,
             costs=out["costs"], weights=out["weights"], controls=current.controls,
-            rollouts=traj,
+            rollouts=traj, plan=plan,
         )
         return np.asarray(action, dtype=np.float32)
 

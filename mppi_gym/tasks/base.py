@@ -155,6 +155,10 @@ class Task(abc.ABC):
         self.nq, self.nv, self.nu = model.nq, model.nv, model.nu
         self.layout = SensorLayout.from_model(model)
         self.control_dt = float(model.opt.timestep) * self.substeps
+        limited = model.actuator_ctrllimited.astype(bool)
+        # (nu,) each control's range; -inf / inf where the actuator is not limited
+        self.ctrl_low = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
+        self.ctrl_high = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
 
     # ------------------------------------------------------------------ model
 
@@ -206,6 +210,18 @@ class Task(abc.ABC):
         """Model-field edits that put ``scene`` (scene_dim,) into a model copy (world and
         planner alike); e.g. :func:`~mppi_gym.engines.base.primitive_geom_edits`."""
         return {}
+
+    def brake_action(self) -> np.ndarray:
+        """(nu,) the control that stops the robot when no plan comes in time: what the
+        real-time loop and the bridge's clients apply (``mppi_gym.realtime``).
+
+        Default: zero, clipped into the control range. For a velocity actuator (every robot of
+        the package's tasks but MobilePickPlace's arm) that is zero velocity, a stop; for a
+        motor it is zero force or torque, which lets a torque-controlled arm sag under
+        gravity. A task whose actuators need another stop overrides this; it must be a
+        constant (the bridge sends it to its clients once).
+        """
+        return np.clip(np.zeros(self.nu), self.ctrl_low, self.ctrl_high)
 
     # ------------------------------------------------------------------ observation
 
