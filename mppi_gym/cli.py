@@ -3,6 +3,8 @@
     mppi-gym list
     mppi-gym run mppi_gym/PointNav-v0 --episodes 100 --seed 0 --json benchmarks/point_nav.json
     mppi-gym run mppi_gym/PandaPush-v0 --engine warp --engine-option iterations=4
+    mppi-gym run mppi_gym/PointNav-v0 --realtime --rate 25 --duration 60
+    mppi-gym serve mppi_gym/PointNav-v0 --bind tcp://127.0.0.1:5555
     mppi-gym bench --engines warp,mjx --ks 1024 --agent mppi_gym/PandaPush-v0 --json b.json
     mppi-gym profile --env mppi_gym/PandaPush-v0 --k 1024 --agent --json p.json
     mppi-gym soak --env mppi_gym/PointNav-v0 --calls 100000 --json soak.json
@@ -25,6 +27,12 @@ from mppi_gym.bench.report import output_path
 from mppi_gym.bench.soak import add_soak_command
 from mppi_gym.engines import ENGINE_CHOICES
 from mppi_gym.envs.registry import TASKS, task_spec
+from mppi_gym.realtime.commands import (
+    add_realtime_arguments,
+    add_serve_command,
+    check_realtime_arguments,
+    run_realtime,
+)
 
 
 def _check_id(env_id: str) -> None:
@@ -155,10 +163,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     an error (raised on, with its traceback) the finished episodes stay in the report, which
     says that the run is incomplete and why."""
     _check_id(args.id)
+    check_realtime_arguments(args)
     from mppi_gym.bench.report import IncrementalReport
     from mppi_gym.evaluation import run_episodes, run_record, summarize
 
     env, agent = _world_and_agent(args)
+    if args.realtime:  # the world in wall-clock time, the planner in its own thread
+        return run_realtime(args, env, agent)
     config = agent.config
     print(f"{args.id}: MPPI with engine {agent.engine_name}, K={config.num_samples}, "
           f"T={config.horizon}, {args.episodes} episodes from seed {args.seed}", file=sys.stderr)
@@ -218,7 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
                      help="a field of the engine's settings over the task's, e.g. "
                           "iterations=4 or device=cpu for warp (see mppi_gym.settings)")
+    add_realtime_arguments(run)
     run.set_defaults(func=cmd_run)
+    add_serve_command(sub, _world_and_agent)
     add_bench_command(sub)
     add_profile_command(sub)
     add_soak_command(sub)

@@ -26,6 +26,7 @@ FORBIDDEN = {
     "envs": ("mppi_gym.bench", "mppi_gym.cli"),
     "evaluation": ("mppi_gym.bench", "mppi_gym.cli", "mppi_gym.envs"),
     "bench": ("mppi_gym.cli",),
+    "realtime": ("mppi_gym.cli", "mppi_gym.viewer"),  # a viewer hooks into the loop
 }
 
 

@@ -1,0 +1,216 @@
+"""The command-line side of real time: ``mppi-gym run ID --realtime`` and ``mppi-gym serve``.
+
+:func:`add_realtime_arguments` adds ``--realtime``, ``--rate``, ``--duration`` and
+``--plan-timeout`` to ``run``; :func:`run_realtime` is what ``run`` does with them.
+:func:`add_serve_command` registers ``serve``. The CLI builds the world and the agent (its
+argument checks) and hands them over.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shlex
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from mppi_gym.realtime.loop import RealtimeLoop
+from mppi_gym.realtime.planners import AgentPlanner, RealtimeSettings
+from mppi_gym.realtime.stats import EpisodeRecord, summarize_realtime
+
+__all__ = ["add_realtime_arguments", "add_serve_command", "realtime_table", "run_realtime"]
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def add_realtime_arguments(run: argparse.ArgumentParser) -> None:
+    """``run``'s real-time options."""
+    group = run.add_argument_group("real time (--realtime)")
+    group.add_argument("--realtime", action="store_true",
+                       help="step the world in wall-clock time while MPPI plans in its own "
+                            "thread; the world plays the newest plan by time and brakes "
+                            "without one")
+    group.add_argument("--rate", type=_positive_float, default=None, metavar="HZ",
+                       help="planner rate (default: once per control step of the task)")
+    group.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+                       help="run episodes until S seconds have passed (the last one ends "
+                            "by itself) instead of --episodes")
+    group.add_argument("--plan-timeout", type=_positive_float, default=None, metavar="S",
+                       help="brake when no plan has come for S seconds (default: 5 planner "
+                            "periods)")
+
+
+def check_realtime_arguments(args: argparse.Namespace) -> None:
+    """``--rate`` and the others without ``--realtime`` are a mistake (SystemExit)."""
+    if not getattr(args, "realtime", False):
+        given = [f"--{n.replace('_', '-')}" for n in ("rate", "duration", "plan_timeout")
+                 if getattr(args, n, None) is not None]
+        if given:
+            raise SystemExit(f"error: {', '.join(given)} only apply with --realtime")
+
+
+def realtime_table(summary: dict[str, Any]) -> str:
+    """The figures of :func:`summarize_realtime` as aligned lines."""
+    p, w = summary["planner"], summary["world"]
+    lat, plan_lat, act = summary["latency_ms"], summary["plan_latency_ms"], summary["act_ms"]
+    rows = [
+        ("episodes", f"{summary['episodes']} in {summary['wall_s']:.1f} s"),
+        ("successes", f"{summary['successes']} ({100 * summary['success_rate']:.1f} %)"),
+        ("planner rate [Hz]", f"{p['achieved_rate_hz']:.2f} of {p['rate_hz']:g}"),
+        ("deadline misses", f"{p['missed']} of {p['ticks']} ticks "
+                            f"({100 * p['missed_fraction']:.2f} %; late {p['late_plans']}, "
+                            f"skipped {p['skipped_ticks']}, idle {p['idle_ticks']})"),
+        ("world rate [Hz]", f"{w['achieved_rate_hz']:.2f} (dt {w['dt']:g} s), late steps "
+                            f"{w['late_steps']}"),
+        ("brake steps", f"{w['brake_steps']} {w['brakes'] or ''}".strip()),
+        ("obs->action [ms]", f"median {lat['median']:.1f}, p99 {lat['p99']:.1f}"),
+        ("obs->plan [ms]", f"median {plan_lat['median']:.1f}, p99 {plan_lat['p99']:.1f}"),
+        ("act [ms]", f"median {act['median']:.1f}, p99 {act['p99']:.1f}"),
+    ]
+    for key in ("time_to_goal", "final_cost", "time"):
+        if key in summary["metrics"] and not math.isnan(summary["metrics"][key]):
+            rows.append((key, f"{summary['metrics'][key]:.4g} (mean)"))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
+
+def run_realtime(args: argparse.Namespace, env: Any, agent: Any) -> int:
+    """``mppi-gym run ID --realtime``: the episodes in real time, the figures on stdout and
+    (``--json``) in a report rewritten after every episode. 0, or 130 on Ctrl-C."""
+    from mppi_gym.bench.report import IncrementalReport
+    from mppi_gym.evaluation import run_record
+
+    try:
+        settings = RealtimeSettings(rate_hz=args.rate, timeout_s=args.plan_timeout)
+        loop = RealtimeLoop(env, AgentPlanner(agent), settings)
+    except (TypeError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    episodes = None if args.duration is not None else args.episodes
+    how = (f"for {args.duration:g} s" if args.duration is not None
+           else f"{args.episodes} episodes")
+    print(f"{args.id}: MPPI in real time, engine {agent.engine_name}, "
+          f"K={agent.config.num_samples}, T={agent.config.horizon}, planner at "
+          f"{loop.rate_hz:g} Hz, world dt {loop.dt:g} s, brake after {loop.timeout_s:g} s, "
+          f"{how} from seed {args.seed}", file=sys.stderr)
+    report = None
+    records: list[EpisodeRecord] = []
+    if args.json:
+        payload = {"complete": False, "stopped": None,
+                   "realtime": {"rate_hz": loop.rate_hz, "timeout_s": loop.timeout_s,
+                                "dt": loop.dt, "duration_s": args.duration,
+                                "episodes_asked": episodes},
+                   "load_average_start": list(os.getloadavg()),
+                   **run_record(args.id, args.env_kwargs, agent, [])}
+        command = "mppi-gym " + " ".join(shlex.quote(a) for a in args.argv)
+        report = IncrementalReport(args.json, payload, command)
+
+    def progress(i: int, record: EpisodeRecord) -> None:
+        records.append(record)
+        row = record.summary()
+        print(f"episode {i} (seed {record.seed}): success {record.is_success}, "
+              f"{record.steps} steps, {record.plans} plans, {record.missed} missed, "
+              f"{row['brake_steps']} brake steps", file=sys.stderr, flush=True)
+        if report is not None:
+            report.add("episodes", row, summary=summarize_realtime(records))
+
+    try:
+        loop.run(episodes=episodes, seed=args.seed, duration_s=args.duration,
+                 progress=progress)
+    except KeyboardInterrupt:
+        if report is not None:
+            report.update(stopped="KeyboardInterrupt")
+        print(f"stopped (KeyboardInterrupt) after {len(records)} episodes", file=sys.stderr)
+        return 130
+    except Exception as err:
+        if report is not None:
+            report.update(stopped=f"{type(err).__name__}: {err}")
+        raise
+    finally:
+        agent.close()
+        env.close()
+    summary = summarize_realtime(records)
+    print(f"\n{args.id} in real time ({agent.engine_name}, K={agent.config.num_samples}, "
+          f"T={agent.config.horizon})")
+    print(realtime_table(summary))
+    if report is not None:
+        report.update(complete=True, load_average_end=list(os.getloadavg()))
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0
+
+
+# --------------------------------------------------------------------------- serve
+
+
+def add_serve_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
+                                                          tuple[Any, Any]]) -> None:
+    """Register ``mppi-gym serve``; ``world_and_agent(args)`` is the CLI's builder of
+    ``run`` (the same arguments and checks), whose world only warms the planner up."""
+    from mppi_gym.bench.commands import non_negative_int, positive_int
+    from mppi_gym.engines import ENGINE_CHOICES
+
+    serve = sub.add_parser(
+        "serve", help="serve MPPI on a task over ZeroMQ for a robot process (the bridge)",
+        description="Serve MPPI over ZeroMQ (message schema: mppi_gym.realtime.schema, "
+                    "version 1). Needs pyzmq: pip install -e '.[realtime]'.")
+    serve.add_argument("id", help="task id, e.g. mppi_gym/PointNav-v0")
+    serve.add_argument("--bind", default="tcp://127.0.0.1:5555", metavar="ADDR",
+                       help="ZeroMQ endpoint (default tcp://127.0.0.1:5555)")
+    serve.add_argument("--engine", default="auto", choices=ENGINE_CHOICES)
+    serve.add_argument("--samples", type=int, default=None, help="K rollouts (task default)")
+    serve.add_argument("--horizon", type=int, default=None, help="T (task default)")
+    serve.add_argument("--seed", type=non_negative_int, default=0,
+                       help="the planner's seed (and the warm-up episode's)")
+    serve.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
+    serve.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE")
+    serve.add_argument("--max-message-bytes", type=positive_int, default=1 << 20,
+                       help="longer requests get a too_large error reply")
+    serve.add_argument("--idle-reset", type=_positive_float, default=1.0, metavar="S",
+                       help="forget the warm start after S s without a plan request")
+    serve.set_defaults(func=lambda args: cmd_serve(args, world_and_agent))
+
+
+def cmd_serve(args: argparse.Namespace,
+              world_and_agent: Callable[[argparse.Namespace], tuple[Any, Any]]) -> int:
+    """Build the agent, warm it up on one observation of the world, serve until Ctrl-C."""
+    from mppi_gym.realtime.server import BridgeSettings, PlannerServer, require_zmq
+
+    try:
+        require_zmq()
+        settings = BridgeSettings(max_message_bytes=args.max_message_bytes,
+                                  idle_reset_s=args.idle_reset)
+    except (ImportError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    env, agent = world_and_agent(args)
+    try:
+        obs, _ = env.reset(seed=args.seed)
+        agent.act(obs)  # JIT compilation before the first client
+        agent.reset()
+    finally:
+        env.close()
+    try:
+        server = PlannerServer(agent, args.bind, settings, env_id=args.id)
+    except ValueError as err:
+        agent.close()
+        raise SystemExit(f"error: {err}") from None
+    print(f"serving {args.id} (MPPI, {agent.engine_name}, K={agent.config.num_samples}, "
+          f"T={agent.config.horizon}) on {server.address}; Ctrl-C stops", file=sys.stderr,
+          flush=True)
+    try:
+        server.serve()
+    except KeyboardInterrupt:
+        print(f"\nstopped; {dict(server.counts)}", file=sys.stderr)
+        return 130
+    finally:
+        server.close()
+        agent.close()
+    return 0
