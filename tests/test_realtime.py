@@ -81,6 +81,7 @@ def run_one(planner, steps, settings, release_at=None):
     env = world(steps)
     loop = RealtimeLoop(env, planner, settings, on_plan=plans.append, on_step=on_step)
     try:
+        loop.warm_up()
         record = loop.run_episode(seed=0)
     finally:
         env.close()

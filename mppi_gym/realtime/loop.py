@@ -185,6 +185,7 @@ class RealtimeLoop:
             raise ValueError(f"duration_s must be a positive number of seconds, got "
                              f"{duration_s!r}")
         records: list[EpisodeRecord] = []
+        self.warm_up(seed)
         start = self.clock()
         while not self.stopped:
             if episodes is not None and len(records) >= episodes:
@@ -196,6 +197,13 @@ class RealtimeLoop:
             if progress is not None:
                 progress(len(records) - 1, record)
         return records
+
+    def warm_up(self, seed: int = 0) -> None:
+        """One step of the world from ``reset(seed=seed)``, before the clock runs: a world's
+        first step can compile (a jitted cost), which would make the first episode late.
+        :meth:`run` does it; the episodes reset the world again."""
+        self.env.reset(seed=seed)
+        self.env.step(self.brake)
 
     def run_episode(self, seed: int) -> EpisodeRecord:
         """One episode from ``env.reset(seed=seed)`` until it terminates, is truncated or the

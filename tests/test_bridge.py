@@ -1,0 +1,291 @@
+"""The bridge: MPPI over ZeroMQ gives the agent's own actions; every bad message (malformed,
+oversized, wrong schema or version, bad fields) gets its error reply and the next client is
+served; a client that stalls or disconnects mid-run costs nothing; a client that stops hearing
+from the planner brakes; `mppi-gym serve` serves a separate process."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import socket
+import subprocess
+import sys
+import threading
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+zmq = pytest.importorskip("zmq")
+
+import mppi_gym  # noqa: E402
+from mppi_gym.agents import MPPIAgent  # noqa: E402
+from mppi_gym.cli import main  # noqa: E402
+from mppi_gym.realtime import RealtimeLoop, RealtimeSettings  # noqa: E402
+from mppi_gym.realtime.client import (  # noqa: E402
+    BridgeClient,
+    BridgeTimeout,
+    RemoteAgent,
+    RemotePlanner,
+)
+from mppi_gym.realtime.schema import SCHEMA, VERSION, BridgeError, encode, message  # noqa: E402
+from mppi_gym.realtime.server import BridgeSettings, PlannerServer  # noqa: E402
+
+ID = "mppi_gym/PointNav-v0"
+LIMITS = BridgeSettings(max_message_bytes=4096, drop_bytes=1 << 16)
+
+
+def small_agent() -> MPPIAgent:
+    task = mppi_gym.make_task(ID)
+    return MPPIAgent(task, dataclasses.replace(task.mppi, num_samples=16, horizon=4),
+                     engine="mujoco")
+
+
+@pytest.fixture(scope="module")
+def server():
+    agent = small_agent()
+    with PlannerServer(agent, "tcp://127.0.0.1:*", LIMITS, env_id=ID) as srv:
+        srv.start()
+        yield srv
+    agent.close()
+
+
+@pytest.fixture(scope="module")
+def obs():
+    env = gym.make(ID)
+    first, _ = env.reset(seed=0)
+    env.close()
+    return first
+
+
+class Raw:
+    """A bare DEALER socket: sends any bytes, reads replies."""
+
+    def __init__(self, address: str) -> None:
+        self.context = zmq.Context()
+        self.socket = self.context.socket(zmq.DEALER)
+        self.socket.setsockopt(zmq.LINGER, 0)
+        self.socket.connect(address)
+
+    def send(self, *frames: bytes) -> None:
+        self.socket.send_multipart([b"", *frames])
+
+    def reply(self, timeout_s: float = 20.0) -> dict | None:
+        if not self.socket.poll(int(timeout_s * 1e3)):
+            return None
+        return json.loads(self.socket.recv_multipart()[-1])
+
+    def close(self) -> None:
+        self.socket.close()
+        self.context.term()
+
+
+def served(address: str, obs: np.ndarray) -> bool:
+    """Whether a fresh client gets a plan."""
+    with BridgeClient(address, timeout_s=20.0) as client:
+        return client.plan(obs).actions.shape == (4, 3)
+
+
+def test_the_bridge_gives_the_agents_own_actions(server, obs):
+    direct = small_agent()
+    env = gym.make(ID)
+    with BridgeClient(server.address, timeout_s=20.0) as client:
+        info = client.hello()
+        assert (info.env_id, info.obs_dim, info.nu, info.horizon) == (ID, 23, 3, 4)
+        assert info.dt == pytest.approx(0.04) and np.all(info.brake == 0.0)
+        assert np.all(info.ctrl_high == 1.5)
+        remote = RemoteAgent(client, info)
+        state, _ = env.reset(seed=0)
+        for _ in range(4):
+            action = direct.act(state)
+            np.testing.assert_array_equal(remote.act(state), action)
+            np.testing.assert_array_equal(remote.last.actions, direct.last.plan)
+            state, *_ = env.step(action)
+        assert remote.last.diagnostics["num_finite"] == 16 and remote.timeouts == 0
+    env.close()
+    direct.close()
+
+
+def bad(fields: dict) -> bytes:
+    return encode({**message("plan", 7), **fields})
+
+
+@pytest.mark.parametrize(("frames", "code"), [
+    ((b"\xff\xfe not json",), "malformed"),
+    ((b"[1, 2, 3]",), "malformed"),
+    ((b"{}", b"{}"), "malformed"),
+    ((bad({"schema": "ros"}),), "schema"),
+    ((bad({"version": VERSION + 1}),), "version"),
+    ((bad({"type": "fly"}),), "type"),
+    ((bad({"id": "seven"}),), "field"),
+    ((bad({"obs": [0.0] * 5}),), "observation"),
+    ((bad({"obs": ["0"] * 23}),), "observation"),
+    ((bad({"obs": [None] * 23}),), "observation"),
+    ((bad({"obs": [0.0] * 23, "time": "now"}),), "field"),
+    ((bad({"obs": [0.0] * 23, "reset": 1}),), "field"),
+    ((bad({"obs": [0.0] * 23}).replace(b"0.0]", b"Infinity]"),), "observation"),
+    ((encode({**message("plan", 7), "obs": [0.0] * 2000}),), "too_large"),
+])
+def test_a_bad_message_gets_its_error_and_the_next_client_is_served(server, obs, frames,
+                                                                     code):
+    raw = Raw(server.address)
+    raw.send(*frames)
+    reply = raw.reply()
+    raw.close()
+    assert reply is not None and reply["type"] == "error" and reply["code"] == code, reply
+    assert reply["schema"] == SCHEMA and reply["version"] == VERSION and reply["message"]
+    assert served(server.address, obs)
+
+
+def test_an_error_reply_raises_in_the_client(server):
+    with BridgeClient(server.address, timeout_s=20.0) as client, \
+            pytest.raises(BridgeError, match="observation") as err:
+        client.plan(np.zeros(5))
+    assert err.value.code == "observation"
+
+
+def test_a_message_over_the_hard_limit_drops_only_that_connection(server, obs):
+    raw = Raw(server.address)
+    raw.send(b"x" * (2 << 16))  # over drop_bytes: libzmq closes the connection unread
+    assert raw.reply(timeout_s=1.0) is None
+    raw.close()
+    assert served(server.address, obs)
+
+
+def test_stalled_and_vanished_clients_cost_nothing(server, obs):
+    request = encode({**message("plan", 1), "obs": obs.tolist(), "time": 0.0})
+    stalled = Raw(server.address)
+    stalled.send(request)  # and never reads its reply
+    gone = Raw(server.address)
+    gone.send(request)
+    gone.close()  # disconnects before its reply
+    tcp = socket.create_connection(("127.0.0.1", int(server.address.rsplit(":", 1)[1])))
+    tcp.sendall(b"GET / HTTP/1.0\r\n\r\n")  # not ZMTP, and left open
+    half = socket.create_connection(("127.0.0.1", int(server.address.rsplit(":", 1)[1])))
+    assert served(server.address, obs)  # while all of them hang on
+    assert served(server.address, obs)
+    tcp.close()
+    half.close()
+    stalled.close()
+
+
+def test_only_the_newest_of_waiting_requests_is_planned(obs):
+    agent = small_agent()
+    with PlannerServer(agent, "tcp://127.0.0.1:*", LIMITS) as srv:
+        raw = Raw(srv.address)
+        for i in (1, 2, 3):
+            raw.send(encode({**message("plan", i), "obs": obs.tolist(), "time": float(i)}))
+        # give loopback time to deliver all three before the server reads
+        threading.Event().wait(0.5)
+        srv.serve(max_requests=3)
+        replies = [raw.reply() for _ in range(3)]
+        raw.close()
+    agent.close()
+    assert [(r["id"], r["type"]) for r in replies] == [(1, "error"), (2, "error"),
+                                                       (3, "plan")]
+    assert {r.get("code") for r in replies[:2]} == {"superseded"}
+    assert replies[2]["diagnostics"]["superseded"] == 2 and replies[2]["time"] == 3.0
+
+
+def test_the_warm_start_is_forgotten_for_a_new_client_or_on_reset(server, obs):
+    with BridgeClient(server.address, timeout_s=20.0) as a:
+        assert a.plan(obs).reset is True  # a client the server has not planned for
+        assert a.plan(obs).reset is False
+        assert a.plan(obs, reset=True).reset is True
+        with BridgeClient(server.address, timeout_s=20.0) as b:
+            assert b.plan(obs).reset is True
+        assert a.plan(obs).reset is True  # b came between
+        a.reset()
+        assert a.plan(obs).reset is True
+
+
+def test_a_client_that_stops_hearing_from_the_planner_brakes(obs):
+    """The server's planner stalls (its third plan is held back): the remote agent times out
+    into the brake; then in the real-time loop, where the planner stalls after the world's
+    fifth step, the world brakes after its timeout and to the end."""
+    agent = small_agent()
+    first_gate, second_gate, stall_now = threading.Event(), threading.Event(), threading.Event()
+    count = [0]
+
+    def stall(request, plan):
+        count[0] += 1
+        if count[0] == 3:
+            first_gate.wait(20.0)
+        elif stall_now.is_set():
+            second_gate.wait(20.0)
+
+    moves = []
+
+    def on_step(event):
+        moves.append(event)
+        if event.step == 4:
+            stall_now.set()
+        if event.step == 24:
+            second_gate.set()
+
+    with PlannerServer(agent, "tcp://127.0.0.1:*", LIMITS) as srv:
+        srv.on_plan.append(stall)
+        srv.start()
+        with BridgeClient(srv.address, timeout_s=20.0) as client:
+            info = client.hello()
+            remote = RemoteAgent(client, info)
+            remote.act(obs)  # the first includes compilation: under the long timeout
+            remote.act(obs)
+            client.timeout_s = 0.3
+            np.testing.assert_array_equal(remote.act(obs), info.brake)  # held back
+            np.testing.assert_array_equal(remote.act(obs), info.brake)  # still
+            assert remote.timeouts == 2
+            first_gate.set()
+            env = gym.make(ID, max_episode_steps=25)
+            loop = RealtimeLoop(env, RemotePlanner(client, info),
+                                RealtimeSettings(rate_hz=25, timeout_s=0.15), on_step=on_step)
+            loop.warm_up()
+            record = loop.run_episode(seed=0)
+            env.close()
+    agent.close()
+    assert moves[0].source == "plan" and moves[-1].source == "brake"
+    first = [m.source for m in moves].index("brake")
+    assert first >= 5  # plans came while the planner was well
+    # then only brakes: the last plan ran out (T = 4 steps) and no other came in time
+    assert all(m.source == "brake" and np.array_equal(m.action, info.brake)
+               for m in moves[first:])
+    assert moves[-1].why == "timeout" and record.no_plan >= 1
+    assert record.brakes.total() == len(moves) - first
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_command(obs, capsys):
+    assert main(["serve", ID, "--engine", "mujoco", "--samples", "16", "--horizon", "2",
+                 "--bind", "nonsense"]) == 2
+    assert "cannot bind 'nonsense'" in capsys.readouterr().err
+    address = f"tcp://127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mppi_gym.cli", "serve", ID, "--engine", "mujoco",
+         "--samples", "12", "--horizon", "3", "--bind", address],
+        stderr=subprocess.PIPE, text=True)
+    try:
+        with BridgeClient(address, timeout_s=5.0) as client:
+            info = client.hello(timeout_s=120.0)  # the server imports JAX and warms up
+            assert (info.env_id, info.num_samples, info.horizon) == (ID, 12, 3)
+            assert client.plan(obs).actions.shape == (3, 3)
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=30)
+    assert f"on {address}" in err
+
+
+def test_client_errors():
+    with pytest.raises(ValueError, match="timeout_s"):
+        BridgeClient("tcp://127.0.0.1:1", timeout_s=0.0)
+    with pytest.raises(ValueError, match="cannot connect"):
+        BridgeClient("nonsense")
+    with BridgeClient(f"tcp://127.0.0.1:{free_port()}", timeout_s=0.05) as client, \
+            pytest.raises(BridgeTimeout):
+        client.hello()
+    with pytest.raises(ValueError, match="max_message_bytes"):
+        BridgeSettings(max_message_bytes=10)
