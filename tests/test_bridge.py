@@ -274,9 +274,9 @@ def test_serve_command(obs, capsys):
             assert (info.env_id, info.num_samples, info.horizon) == (ID, 12, 3)
             assert client.plan(obs).actions.shape == (3, 3)
     finally:
-        proc.terminate()
+        proc.terminate()  # SIGTERM: a clean stop
         _, err = proc.communicate(timeout=30)
-    assert f"on {address}" in err
+    assert f"on {address}" in err and "stopped; " in err and proc.returncode == 0
 
 
 def test_client_errors():

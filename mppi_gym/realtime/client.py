@@ -39,6 +39,7 @@ class ServerInfo:
     ``ctrl_high`` (nu,; inf where unlimited), ``dt`` the control step [s], ``horizon`` T."""
 
     env_id: str
+    env_kwargs: dict[str, Any]
     task: str
     obs_dim: int
     nu: int
@@ -127,7 +128,8 @@ class BridgeClient:
             return np.array([unlimited if v is None else v for v in r[key]], dtype=float)
 
         return ServerInfo(
-            env_id=r["env_id"], task=r["task"], obs_dim=int(r["obs_dim"]), nu=nu,
+            env_id=r["env_id"], env_kwargs=dict(r.get("env_kwargs") or {}), task=r["task"],
+            obs_dim=int(r["obs_dim"]), nu=nu,
             dt=float(r["dt"]), horizon=int(r["horizon"]), num_samples=int(r["num_samples"]),
             engine=r["engine"], brake=numbers(r, "brake", (nu,)),
             ctrl_low=bound("ctrl_low", -np.inf), ctrl_high=bound("ctrl_high", np.inf),

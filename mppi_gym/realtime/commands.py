@@ -12,6 +12,7 @@ import argparse
 import math
 import os
 import shlex
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -198,19 +199,24 @@ def cmd_serve(args: argparse.Namespace,
     finally:
         env.close()
     try:
-        server = PlannerServer(agent, args.bind, settings, env_id=args.id)
+        server = PlannerServer(agent, args.bind, settings, env_id=args.id,
+                               env_kwargs=args.env_kwargs)
     except ValueError as err:
         agent.close()
         raise SystemExit(f"error: {err}") from None
     print(f"serving {args.id} (MPPI, {agent.engine_name}, K={agent.config.num_samples}, "
-          f"T={agent.config.horizon}) on {server.address}; Ctrl-C stops", file=sys.stderr,
-          flush=True)
+          f"T={agent.config.horizon}) on {server.address}; Ctrl-C or SIGTERM stops",
+          file=sys.stderr, flush=True)
+    # SIGTERM (a service manager's stop) ends the serving loop like Ctrl-C, cleanly
+    previous = signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    code = 0
     try:
         server.serve()
     except KeyboardInterrupt:
-        print(f"\nstopped; {dict(server.counts)}", file=sys.stderr)
-        return 130
+        code = 130
     finally:
+        signal.signal(signal.SIGTERM, previous)
         server.close()
         agent.close()
-    return 0
+    print(f"stopped; {dict(server.counts)}", file=sys.stderr)
+    return code

@@ -8,7 +8,8 @@ not finite (an infinite ``min_cost``) is ``null``.
 Requests (client -> server):
 
 ``hello``
-    ``{}`` -> the planner's description: ``env_id``, ``task``, ``obs_dim``, ``nu``,
+    ``{}`` -> the planner's description: ``env_id`` and ``env_kwargs`` (the world its task
+    matches), ``task``, ``obs_dim``, ``nu``,
     ``dt`` (the control step, s), ``horizon`` (T), ``num_samples``, ``engine``, ``brake``
     (nu,), ``ctrl_low`` / ``ctrl_high`` (nu,; null where unlimited), ``max_message_bytes``,
     ``idle_reset_s``.

@@ -101,7 +101,8 @@ class PlannerServer:
         bind: a ZeroMQ endpoint, e.g. ``tcp://127.0.0.1:5555`` (``tcp://127.0.0.1:*``: a free
             port; :attr:`address` says which).
         settings: limits and the warm-start rule (:class:`BridgeSettings`).
-        env_id: what ``hello`` names the task as.
+        env_id, env_kwargs: what ``hello`` names the task as (the id and ``gym.make``
+            options of the world the planner's task matches), for a client to build its world.
 
     Serve in this thread with :meth:`serve` (until :meth:`stop`, from another thread or a
     signal) or in a background thread with :meth:`start`; :meth:`close` ends both.
@@ -109,13 +110,14 @@ class PlannerServer:
     """
 
     def __init__(self, agent: Any, bind: str, settings: BridgeSettings | None = None, *,
-                 env_id: str = "") -> None:
+                 env_id: str = "", env_kwargs: dict[str, Any] | None = None) -> None:
         zmq = require_zmq()
         self.settings = settings if settings is not None else BridgeSettings()
         self.agent = agent
         self.planner = AgentPlanner(agent)
         task = agent.task
         self.env_id = env_id
+        self.env_kwargs = dict(env_kwargs or {})
         self.obs_dim, self.nu, self.dt = task.obs_dim, task.nu, float(task.control_dt)
         self.horizon = int(agent.config.horizon)
         self._ctrl = (task.ctrl_low, task.ctrl_high)
@@ -275,7 +277,8 @@ class PlannerServer:
     def describe(self) -> dict[str, Any]:
         """What ``hello`` replies (see :mod:`mppi_gym.realtime.schema`)."""
         low, high = self._ctrl
-        return {"env_id": self.env_id, "task": type(self.agent.task).__name__,
+        return {"env_id": self.env_id, "env_kwargs": self.env_kwargs,
+                "task": type(self.agent.task).__name__,
                 "obs_dim": self.obs_dim, "nu": self.nu, "dt": self.dt,
                 "horizon": self.horizon, "num_samples": int(self.agent.config.num_samples),
                 "engine": str(getattr(self.agent, "engine_name", "")),
