@@ -193,6 +193,8 @@ class RealtimeLoop:
             if duration_s is not None and self.clock() - start >= duration_s:
                 break
             record = self.run_episode(seed + len(records))
+            if record.steps == 0:  # stopped before its first plan came
+                break
             records.append(record)
             if progress is not None:
                 progress(len(records) - 1, record)
