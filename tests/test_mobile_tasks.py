@@ -96,10 +96,10 @@ def test_sphere_success_is_between_the_walls():
 
 
 def test_push_cost_extensions():
-    """The clearance term grows as the robot nears an obstacle; the alignment term fades
-    within the approach radius of the goal."""
+    """Each clearance term grows as its body (the robot, the object) nears an obstacle and
+    only that one; the alignment term fades within the approach radius of the goal."""
     weights = dataclasses.replace(gym.make("mppi_gym/OmniPushBox-v0").unwrapped.task.weights,
-                                  clearance=5.0)
+                                  clearance=5.0, robot_clearance=3.0)
     env = gym.make("mppi_gym/OmniPushBox-v0", weights=weights)
     u = env.unwrapped
     task = u.task
@@ -121,10 +121,18 @@ def test_push_cost_extensions():
     far = terms((obstacle.pos[0], below - 0.3), (-0.6, 0.0))
     near = terms((obstacle.pos[0], below - 0.03), (-0.6, 0.0))
     nearer = terms((obstacle.pos[0], below - 0.01), (-0.6, 0.0))
-    assert far["cost_clearance"] == 0.0
-    assert 0.0 < near["cost_clearance"] < nearer["cost_clearance"]
-    assert nearer["cost_clearance"] == pytest.approx(
+    assert far["cost_robot_clearance"] == 0.0
+    assert 0.0 < near["cost_robot_clearance"] < nearer["cost_robot_clearance"]
+    assert nearer["cost_robot_clearance"] == pytest.approx(
+        task.weights.robot_clearance * (1 - 0.01 / task.clearance_margin), rel=0.1)
+    assert near["cost_clearance"] == nearer["cost_clearance"] == 0.0  # the object is far
+    # The object (a box: the circle around its footprint) 1 cm from the obstacle's side.
+    obj_radius = float(np.hypot(*task.obj_size[:2]))
+    x_side = obstacle.pos[0] - obstacle.half[0] - obj_radius - 0.01
+    box_near = terms((x_side - 0.8, obstacle.pos[1]), (x_side, obstacle.pos[1]))
+    assert box_near["cost_clearance"] == pytest.approx(
         task.weights.clearance * (1 - 0.01 / task.clearance_margin), rel=0.1)
+    assert box_near["cost_robot_clearance"] == 0.0
     # Robot beside the object, perpendicular to the goal direction: cos(alpha) = 0.
     r = task.approach_radius
     side = terms(goal + np.array([0.5, 2 * r]), goal + np.array([0.0, 2 * r]))

@@ -11,7 +11,7 @@ The cost is the paper's for mobile pushing (eq. mobile_push)::
 
     C = w_t ||p_R - p_O|| + w_Op ||p_G - p_O|| + w_Or |psi_O - psi_G|
         + w_a (cos(alpha) + 1) min(1, ||p_G - p_O|| / r_a) + w_c sum F_obst
-        + w_cl sum_{b in robot, object} sum_obst max(0, 1 - d_b / m)
+        + w_cl sum_obst max(0, 1 - d_O / m) + w_clR sum_obst max(0, 1 - d_R / m)
 
 with alpha the angle between (p_R - p_O) and (p_G - p_O). A square box looks the same after a
 quarter turn, so its yaw error is taken modulo pi/2 in the cost and the metrics alike.
@@ -23,11 +23,15 @@ Two changes to the paper's cost, each made after runs failed (benchmarks/NOTES.m
   paper's term, constant in size, outweighed the progress left (a box stalled 8 cm short with
   the robot beside it: any push raised the alignment cost more than it lowered the distance).
   ``approach_radius`` 0 is the paper's term.
-- The clearance term is new: d_b is the gap between an obstacle and the circle around the
-  robot's footprint (or the object), m the task's ``clearance_margin``. The contact-force term
+- The clearance terms are new: d_O (d_R) is the gap between an obstacle and the circle around
+  the object (the robot's footprint), m the task's ``clearance_margin``. The contact-force term
   sees an obstacle only in rollouts that touch it within the horizon, and the weighted mean of
   rollouts that each pass beside it can still graze it; where a touch fails the episode the
-  clearance term keeps a margin. Its weight is 0 where touching is allowed.
+  object's term keeps a margin. The object is moved only through contact, so it drifts; the
+  robot is commanded directly, and its own term (w_clR) is separate because the circle around
+  a square footprint overstates its reach by up to 0.1 m at the sides: with that weight on, a
+  robot had to go round the box past an obstacle and stalled instead (benchmarks/NOTES.md).
+  Both weights are 0 where touching is allowed.
 """
 
 from __future__ import annotations
@@ -71,7 +75,8 @@ class MobilePushWeights:
     object_yaw: float = 3.0  # w_Or
     push_align: float = 0.6  # w_a
     collision: float = 10.0  # w_c, per newton of obstacle contact force
-    clearance: float = 0.0  # w_cl, at zero clearance (not the paper's: see MobilePushTask)
+    clearance: float = 0.0  # w_cl: object to obstacles, at zero gap (not the paper's term)
+    robot_clearance: float = 0.0  # w_clR: robot to obstacles, at zero gap (not the paper's)
 
 
 def yaw_error(yaw: Any, goal_yaw: Any, symmetry: int) -> Any:
@@ -292,16 +297,18 @@ class MobilePushTask(Task):
         halves = jnp.asarray([ob.half[:2] for ob in self.obstacles])
         obj_radius = (math.hypot(*self.obj_size[:2]) if self.obj == "box"
                       else self.obj_size[0])
-        gaps = jnp.concatenate([box_distance(robot, centres, halves) - self.robot_radius,
-                                box_distance(obj, centres, halves) - obj_radius], axis=-1)
-        intrusion = jnp.maximum(0.0, 1.0 - gaps / self.clearance_margin).sum(-1)
+        def intrusion(points: jax.Array, radius: float) -> jax.Array:
+            gaps = box_distance(points, centres, halves) - radius
+            return jnp.maximum(0.0, 1.0 - gaps / self.clearance_margin).sum(-1)
+
         return {
             "robot_to_object": w.robot_to_object * robot_dist,
             "object_to_goal": w.object_to_goal * goal_dist,
             "object_yaw": w.object_yaw * jnp.abs(yaw_error(yaw, goal[2], self.symmetry)),
             "push_align": w.push_align * (cos_alpha + 1.0) * fade,
             "collision": w.collision * force,
-            "clearance": w.clearance * intrusion,
+            "clearance": w.clearance * intrusion(obj, obj_radius),
+            "robot_clearance": w.robot_clearance * intrusion(robot, self.robot_radius),
         }
 
     # ------------------------------------------------------------------ episodes

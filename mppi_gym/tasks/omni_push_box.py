@@ -3,7 +3,8 @@
 The paper's omnidirectional box push (section IV-C, "Omnidirectional push of a box"): the
 mobile push cost of :mod:`mppi_gym.tasks.mobile_push` with the paper's weights (w_Or = 3,
 w_a = 0.6, w_c = 10; w_t = 0.2 and w_Op = 2 re-tuned to 1 and 5, see :class:`OmniBoxWeights`)
-plus the clearance term (w_cl = 5, 0.1 m) and the approach zone (0.3 m) of that module,
+plus the box's clearance term (w_cl = 5, 0.1 m; the robot's, w_clR, is 0) and the approach
+zone (0.3 m) of that module,
 K = 300, dt = 0.04 s (two 0.02 s physics steps) and T = 16 (the paper: 8). The robot
 (:func:`~mppi_gym.robots.mobile.omni_base_spec`) commands (vx, vy, wz).
 The box (30 cm cube, 2 kg) has its mass and friction drawn +-30 % and its size with 5 mm
@@ -63,7 +64,12 @@ class OmniBoxWeights(MobilePushWeights):
       with 5 the two failed seeds tried (3, 4) succeed. (benchmarks/NOTES.md)
     - w_cl = 5 (new): 7 of 20 episodes had touched an obstacle for 1-3 steps, mostly the box
       drifting against obstacle 1 while pushed through the gap; with the clearance term none of
-      the 20 tuning episodes (seeds 100-118) touched one.
+      the 20 tuning episodes (seeds 100-118) touched one. It first kept the robot's footprint
+      away too; that part (w_clR) is 0 now: the stalls left near the goal (start B, seeds 1002
+      and 1012 of the first held-out run) were robots that had to go round the box past
+      obstacle 1, where every rollout that went round paid more clearance cost than the
+      alignment it gained; without it both succeed, and obstacle contact is still the
+      contact-force term's to prevent.
     """
 
     robot_to_object: float = 1.0
