@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The issue-12 mobile runs on a GPU: every task and start pose, MuJoCo Warp, K = 1024,
-# 20 seeds from 1000 (seeds no tuning run has used). Runs go in parallel (one process each):
+# 20 seeds from 1000 (seeds no tuning run has used); the box from 2000, since its failed
+# episodes of 1000-1019 were traced to change its cost. Runs go in parallel (one process each):
 # success and time to success are in simulated seconds and do not depend on it, act times do.
 # Usage: scripts/mobile_device.sh OUT_DIR [RUN ...]
 #   RUN: box_A box_B sphere_A sphere_B diff_A diff_B (the default: all six) or pick
@@ -10,15 +11,20 @@ out=${1:?usage: scripts/mobile_device.sh OUT_DIR [RUN ...]}; shift
 runs=${*:-box_A box_B sphere_A sphere_B diff_A diff_B}
 declare -A ids=([box]=OmniPushBox-v0 [sphere]=OmniPushSphere-v0 [diff]=DiffDrivePushBox-v0
                [pick]=MobilePickPlace-v0)
+declare -A seeds=([box]=2000 [sphere]=1000 [diff]=1000 [pick]=1000)
 declare -A names=([box]=omni_push_box [sphere]=omni_push_sphere [diff]=diff_drive_push_box
                  [pick]=mobile_pick_place)
 mkdir -p "$out"
+# One short box episode first builds MuJoCo Warp's kernels (~2 min, cached for the machine's
+# life), so that the parallel runs do not all build the same ones at once.
+python -m mppi_gym.cli run mppi_gym/OmniPushBox-v0 --engine warp --samples 1024 --episodes 1 \
+  --env-kwarg max_episode_steps=2 > "$out/warmup.log" 2>&1 || tail -n 20 "$out/warmup.log"
 for run in $runs; do
   task=${run%_*}; start=${run#*_}
   if [ "$task" = pick ]; then opts=(); name=${names[$task]}
   else opts=(--env-kwarg "start='$start'"); name=${names[$task]}_$start; fi
   python -m mppi_gym.cli run "mppi_gym/${ids[$task]}" --engine warp --samples 1024 \
-    --episodes "${EPISODES:-20}" --seed 1000 "${opts[@]}" \
+    --episodes "${EPISODES:-20}" --seed "${seeds[$task]}" "${opts[@]}" \
     --json "$out/${name}_warp_k1024.json" > "$out/$run.log" 2>&1 &
 done
 wait
