@@ -21,6 +21,25 @@ class Policy(Protocol):
     def reset(self, seed: int | None = None) -> None: ...
 
 
+class StepRecorder(Protocol):
+    """What :func:`run_episode` tells an optional per-step recorder (paths, cost terms, frames,
+    planner diagnostics): the same loop records what it runs, there is no second loop.
+
+    ``on_reset`` comes after ``env.reset`` and ``policy.reset`` with the first observation
+    (obs_dim,); ``on_step`` after every ``env.step`` with the action (nu,) just applied (the
+    policy still holds what it computed for it, e.g. ``agent.last``), the new observation, the
+    reward and the step's ``info``; ``on_end`` with the episode's result.
+    """
+
+    def on_reset(self, env: gym.Env, obs: np.ndarray, info: dict[str, Any], seed: int) -> None:
+        ...
+
+    def on_step(self, env: gym.Env, policy: Policy, action: np.ndarray, obs: np.ndarray,
+                reward: float, info: dict[str, Any]) -> None: ...
+
+    def on_end(self, result: EpisodeResult) -> None: ...
+
+
 @dataclasses.dataclass
 class EpisodeResult:
     """One episode: its seed, outcome, the last step's numeric ``info`` and act times."""
@@ -49,10 +68,14 @@ def _numeric(info: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
-    """Run one episode from ``env.reset(seed=seed)`` until it terminates or is truncated."""
-    obs, _ = env.reset(seed=seed)
+def run_episode(env: gym.Env, policy: Policy, seed: int,
+                recorder: StepRecorder | None = None) -> EpisodeResult:
+    """Run one episode from ``env.reset(seed=seed)`` until it terminates or is truncated;
+    ``recorder`` (optional) sees the reset, every step and the result."""
+    obs, reset_info = env.reset(seed=seed)
     policy.reset()
+    if recorder is not None:
+        recorder.on_reset(env, obs, reset_info, seed)
     total, steps, times = 0.0, 0, []
     info: dict[str, Any] = {}
     while True:
@@ -62,10 +85,15 @@ def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
         obs, reward, terminated, truncated, info = env.step(action)
         total += float(reward)
         steps += 1
+        if recorder is not None:
+            recorder.on_step(env, policy, action, obs, float(reward), info)
         if terminated or truncated:
             break
-    return EpisodeResult(seed, steps, bool(info.get("is_success", False)), total,
-                         _numeric(info), times)
+    result = EpisodeResult(seed, steps, bool(info.get("is_success", False)), total,
+                           _numeric(info), times)
+    if recorder is not None:
+        recorder.on_end(result)
+    return result
 
 
 def run_episodes(
@@ -75,10 +103,12 @@ def run_episodes(
     seed: int,
     env_kwargs: dict[str, Any] | None = None,
     progress: Callable[[int, EpisodeResult], None] | None = None,
+    recorder: StepRecorder | None = None,
 ) -> list[EpisodeResult]:
     """Episodes ``seed, seed + 1, ...`` of a world; ``progress(i, result)`` after each.
 
     ``env``: a world (left open) or a registered id, made with ``env_kwargs`` (and closed).
+    ``recorder``: passed to :func:`run_episode` for every episode.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -90,7 +120,9 @@ def run_episodes(
     results = []
     try:
         for i in range(episodes):
-            result = run_episode(env, policy, seed + i)
+            # Without a recorder, the call is the three-argument one it has always been.
+            result = (run_episode(env, policy, seed + i) if recorder is None
+                      else run_episode(env, policy, seed + i, recorder))
             results.append(result)
             if progress is not None:
                 progress(i, result)
@@ -101,7 +133,8 @@ def run_episodes(
 
 
 def summarize(results: Sequence[EpisodeResult], skip_first_act: bool = True) -> dict[str, Any]:
-    """Success count and mean/std of every metric; act time percentiles over all steps.
+    """Success count and mean/std of every metric; act time median, mean and percentiles
+    (p50, p95, p99, in ms) over all steps.
 
     The very first ``act`` of a run includes JIT compilation, so it is left out of the timing
     unless ``skip_first_act`` is False.
@@ -126,7 +159,9 @@ def summarize(results: Sequence[EpisodeResult], skip_first_act: bool = True) -> 
         "metrics": metrics,
         "act_ms": {
             "median": float(np.median(times) * 1e3),
+            "p50": float(np.percentile(times, 50) * 1e3),
             "p95": float(np.percentile(times, 95) * 1e3),
+            "p99": float(np.percentile(times, 99) * 1e3),
             "mean": float(times.mean() * 1e3),
             "count": int(times.size),
         },
