@@ -2,7 +2,9 @@
 """Train Brax PPO on a task's MJX copy, then evaluate it in the Gymnasium world like MPPI.
 
     python scripts/train_brax.py mppi_gym/PointNav-v0 --timesteps 2000000 \\
-        --json benchmarks/cpu/brax_ppo_point_nav.json
+        --model runs/brax_point_nav.npz --json benchmarks/cpu/brax_ppo_point_nav.json
+
+`--model` saves the policy for `mppi-gym eval ID --agent brax:PATH`.
 
 Training runs on JAX's default device (the GPU where there is one; on a CPU only small models
 are practical). The evaluation is `mppi_gym.evaluation.run_episodes` with seeds 0..N-1, the loop
@@ -20,7 +22,7 @@ import time
 from typing import Any
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, train_ppo
+from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, save_policy, train_ppo
 from mppi_gym.bench.report import write_report
 from mppi_gym.evaluation import results_record, run_episodes
 
@@ -38,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--layouts", type=int, default=256, help="training episode starts")
     p.add_argument("--seed", type=int, default=0, help="training seed; evaluation uses 0..N-1")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
+    p.add_argument("--model", default=None, help="save the trained policy here (.npz)")
     p.add_argument("--json", default=None, help="write the evaluation report here")
     args = p.parse_args(argv)
 
@@ -56,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     policy, metrics = train_ppo(env, config, seed=args.seed, progress=log)
     train_s = time.perf_counter() - start
+    if args.model:
+        save_policy(policy, args.model)
     results = run_episodes(args.id, policy, args.episodes, seed=0)
     record = results_record(
         args.id, results, policy="brax PPO (MJX)", config=dataclasses.asdict(config),

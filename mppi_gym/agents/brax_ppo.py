@@ -15,6 +15,10 @@ the ``brax`` extra and is imported only here.
 
 Episodes end at the Gymnasium env's time limit; early termination on success is not modelled
 (the cost near the goal is what the policy then keeps minimising).
+
+:func:`save_policy` writes a trained policy as an ``.npz`` (its parameters and a JSON header
+with the network shape, the id and the action box; no pickle) and :func:`load_policy` reads it
+back (``mppi-gym eval ID --agent brax:PATH``).
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import importlib
+import json
+import os
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
@@ -40,7 +46,10 @@ except ImportError as _err:
         f"Brax PPO needs brax, which is not installed ({_err.name} is missing): "
         "pip install 'mppi_gym[brax]'", name=_err.name) from _err
 
-__all__ = ["BraxPolicy", "PPOConfig", "TaskBraxEnv", "train_ppo"]
+__all__ = ["BraxPolicy", "PPOConfig", "PolicyCheckpoint", "TaskBraxEnv", "initial_checkpoint",
+           "load_policy", "policy_from_checkpoint", "save_policy", "train_ppo"]
+
+CHECKPOINT_FORMAT = "mppi_gym.brax_ppo.policy/1"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,11 +190,14 @@ class BraxPolicy:
         inference: ``make_policy(params, deterministic)`` of Brax PPO's networks, applied.
         obs_dim: the observation size it was trained on.
         low, high: the env's action box (the policy acts in [-1, 1]).
+        checkpoint: its parameters and network shape, for :func:`save_policy`.
     """
 
     def __init__(self, inference: Callable[[jax.Array, jax.Array], Any], obs_dim: int,
-                 low: np.ndarray, high: np.ndarray) -> None:
+                 low: np.ndarray, high: np.ndarray,
+                 checkpoint: PolicyCheckpoint | None = None) -> None:
         self._obs_dim = obs_dim
+        self.checkpoint = checkpoint  # what save_policy writes; None: not savable
         low_j, high_j = jnp.asarray(low), jnp.asarray(high)
         # A deterministic policy (the distribution's mode) ignores the sampling key it takes.
         key = jax.random.PRNGKey(0)
@@ -263,11 +275,121 @@ def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
     kwargs = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
               if f.name not in ("policy_hidden_layer_sizes", "value_hidden_layer_sizes")}
     with _brax_jax_compat():
-        make_policy, params, metrics = ppo.train(
+        _, params, metrics = ppo.train(  # the policy is rebuilt as load_policy builds it
             environment=env, episode_length=spec.max_episode_steps,
             network_factory=network_factory, seed=seed,
             progress_fn=progress or (lambda step, m: None), **kwargs)
-    inference = make_policy(params, deterministic=True)
-    policy = BraxPolicy(inference, env.observation_size, np.asarray(env.action_low),
-                        np.asarray(env.action_high))
+    checkpoint = PolicyCheckpoint(
+        env_id=env.env_id, obs_size=env.observation_size,
+        action_low=np.asarray(env.action_low), action_high=np.asarray(env.action_high),
+        policy_hidden_layer_sizes=tuple(config.policy_hidden_layer_sizes),
+        normalize_observations=config.normalize_observations, params=(params[0], params[1]))
+    policy = policy_from_checkpoint(checkpoint)
     return policy, {k: float(np.asarray(v)) for k, v in metrics.items()}
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyCheckpoint:
+    """What a Brax PPO policy needs to act again: the id it was trained on, its observation
+    size, the env's action box (nu,) each, the policy network's layers (Brax's
+    ``make_ppo_networks``: swish, tanh-normal actions), whether Brax's running statistics
+    normalise its input, and ``params = (normalizer_params, policy_params)`` as Brax returns."""
+
+    env_id: str
+    obs_size: int
+    action_low: np.ndarray
+    action_high: np.ndarray
+    policy_hidden_layer_sizes: tuple[int, ...]
+    normalize_observations: bool
+    params: Any
+
+
+def _networks(obs_size: int, action_size: int, hidden: tuple[int, ...],
+              normalize_observations: bool) -> Any:
+    """Brax PPO's networks as :func:`train_ppo` builds them."""
+    networks = importlib.import_module("brax.training.agents.ppo.networks")
+    stats = importlib.import_module("brax.training.acme.running_statistics")
+    normalize = stats.normalize if normalize_observations else (lambda x, y: x)
+    return networks.make_ppo_networks((obs_size,), action_size,
+                                      preprocess_observations_fn=normalize,
+                                      policy_hidden_layer_sizes=hidden)
+
+
+def policy_from_checkpoint(checkpoint: PolicyCheckpoint) -> BraxPolicy:
+    """The deterministic policy (the distribution's mode) of ``checkpoint``."""
+    networks = importlib.import_module("brax.training.agents.ppo.networks")
+    net = _networks(checkpoint.obs_size, len(checkpoint.action_low),
+                    checkpoint.policy_hidden_layer_sizes, checkpoint.normalize_observations)
+    inference = networks.make_inference_fn(net)(checkpoint.params, deterministic=True)
+    return BraxPolicy(inference, checkpoint.obs_size, checkpoint.action_low,
+                      checkpoint.action_high, checkpoint=checkpoint)
+
+
+def _template(obs_size: int, action_size: int, hidden: tuple[int, ...],
+              normalize_observations: bool, seed: int = 0) -> Any:
+    """Freshly initialised ``(normalizer_params, policy_params)``: the tree a checkpoint fills."""
+    stats = importlib.import_module("brax.training.acme.running_statistics")
+    specs = importlib.import_module("brax.training.acme.specs")
+    net = _networks(obs_size, action_size, hidden, normalize_observations)
+    return (stats.init_state(specs.Array((obs_size,), jnp.dtype("float32"))),
+            net.policy_network.init(jax.random.PRNGKey(seed)))
+
+
+def initial_checkpoint(env_id: str, obs_size: int, action_low: np.ndarray,
+                       action_high: np.ndarray, hidden: tuple[int, ...] = (64, 64),
+                       normalize_observations: bool = True, seed: int = 0) -> PolicyCheckpoint:
+    """An untrained policy's checkpoint (Brax's initialisation from ``seed``): what training
+    starts from, and a policy to test the checkpoint plumbing with."""
+    low, high, hidden = np.asarray(action_low), np.asarray(action_high), tuple(hidden)
+    params = _template(obs_size, len(low), hidden, normalize_observations, seed)
+    return PolicyCheckpoint(env_id, obs_size, low, high, hidden, normalize_observations, params)
+
+
+def save_policy(policy: BraxPolicy, path: str | os.PathLike[str]) -> None:
+    """Write ``policy`` (from :func:`train_ppo` or :func:`load_policy`) to ``path`` (.npz)."""
+    ckpt = policy.checkpoint
+    if ckpt is None:
+        raise ValueError("this BraxPolicy carries no checkpoint (make it with train_ppo, "
+                         "load_policy or policy_from_checkpoint)")
+    meta = {"format": CHECKPOINT_FORMAT, "env_id": ckpt.env_id, "obs_size": ckpt.obs_size,
+            "action_low": np.asarray(ckpt.action_low).tolist(),
+            "action_high": np.asarray(ckpt.action_high).tolist(),
+            "policy_hidden_layer_sizes": list(ckpt.policy_hidden_layer_sizes),
+            "normalize_observations": ckpt.normalize_observations}
+    arrays: dict[str, Any] = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf
+                              in enumerate(jax.tree_util.tree_leaves(ckpt.params))}
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "wb") as f:
+        np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+
+
+def load_policy(path: str | os.PathLike[str]) -> BraxPolicy:
+    """The policy :func:`save_policy` wrote to ``path``; a ValueError names what is wrong."""
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            files = {name: archive[name] for name in archive.files}
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path} is not a Brax policy checkpoint (an .npz written by "
+                         f"mppi_gym.agents.brax_ppo.save_policy): {err}") from None
+    try:
+        meta = json.loads(str(files.pop("meta")))
+        if meta["format"] != CHECKPOINT_FORMAT:
+            raise ValueError(f"format {meta['format']!r}, expected {CHECKPOINT_FORMAT!r}")
+        hidden = tuple(int(n) for n in meta["policy_hidden_layer_sizes"])
+        low, high = np.asarray(meta["action_low"]), np.asarray(meta["action_high"])
+        obs_size, normalize = int(meta["obs_size"]), bool(meta["normalize_observations"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{path} is not a Brax policy checkpoint of this package: "
+                         f"{type(err).__name__}: {err}") from None
+    leaves, treedef = jax.tree_util.tree_flatten(_template(obs_size, len(low), hidden, normalize))
+    saved = [files.get(f"leaf_{i:04d}") for i in range(len(leaves))]
+    if len(files) != len(leaves) or any(
+            a is None or a.shape != np.shape(b) for a, b in zip(saved, leaves, strict=True)):
+        raise ValueError(f"{path}: its parameters do not fit a policy network of layers "
+                         f"{hidden} for observations ({obs_size},) and {len(low)} actions")
+    params = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(a) for a in saved])
+    return policy_from_checkpoint(PolicyCheckpoint(meta["env_id"], obs_size, low, high, hidden,
+                                                   normalize, params))
