@@ -1,0 +1,280 @@
+"""Agents from a spec string, for the evaluation commands (``mppi-gym eval`` and ``compare``).
+
+    mppi                 MPPI on the world's task (the task's settings, with overrides)
+    random               uniform actions from the action box, seeded
+    sb3:PATH             a stable-baselines3 model saved with ``model.save`` (the algorithm is
+    sb3:ALGO:PATH        read from the file: PPO, A2C, SAC or TD3; or named)
+    brax:PATH            a Brax PPO policy written by ``mppi_gym.agents.brax_ppo.save_policy``
+
+:func:`parse_agent_spec` checks the text and that a checkpoint exists; :func:`load_agent`
+builds the agent for a world and checks that a checkpoint is a policy for its observation and
+action sizes. Both raise ``ValueError`` (``ImportError`` for a missing extra) with a message
+that names what is wrong, so a command can refuse bad input before the first episode.
+Every agent has ``act(obs) -> (nu,)`` and ``reset()``, as :mod:`mppi_gym.evaluation` wants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from mppi_gym.agents.baselines import ALGORITHMS
+
+__all__ = ["AGENT_KINDS", "AgentOptions", "AgentSpec", "LoadedAgent", "RandomPolicy",
+           "load_agent", "parse_agent_spec", "parse_agent_specs", "sb3_algorithm"]
+
+AGENT_KINDS = ("mppi", "random", "sb3", "brax")
+SPEC_FORMS = "mppi, random, sb3:PATH, sb3:ALGO:PATH or brax:PATH"
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentSpec:
+    """One parsed agent spec.
+
+    Attributes:
+        kind: one of :data:`AGENT_KINDS`.
+        path: the checkpoint (sb3, brax), else None.
+        algo: the SB3 algorithm named in the spec, or None (read from the file).
+        text: the spec as written.
+        label: a short unique name for tables, plots and file names.
+    """
+
+    kind: str
+    path: Path | None = None
+    algo: str | None = None
+    text: str = ""
+    label: str = ""
+
+
+def _checkpoint(text: str, raw: str, suffix: str) -> Path:
+    if not raw:
+        raise ValueError(f"agent {text!r} names no checkpoint; write it as {SPEC_FORMS}")
+    path = Path(raw).expanduser()
+    if not path.exists() and suffix and Path(raw + suffix).exists():
+        path = Path(raw + suffix)  # SB3's model.save("x") writes x.zip
+    if not path.exists():
+        raise ValueError(f"agent {text!r}: checkpoint {raw} does not exist")
+    if not path.is_file():
+        raise ValueError(f"agent {text!r}: checkpoint {raw} is not a file")
+    return path
+
+
+def parse_agent_spec(text: str) -> AgentSpec:
+    """``text`` as an :class:`AgentSpec`; a ValueError for an unknown kind, an unknown SB3
+    algorithm or a checkpoint that does not exist."""
+    text = text.strip()
+    kind, sep, rest = text.partition(":")
+    if kind not in AGENT_KINDS:
+        raise ValueError(f"unknown agent kind {kind!r} in {text!r}; write it as {SPEC_FORMS}")
+    if kind in ("mppi", "random"):
+        if sep:
+            raise ValueError(f"agent {text!r}: {kind} takes no checkpoint; write it as {kind!r}")
+        return AgentSpec(kind, text=text, label=kind)
+    algo = None
+    if kind == "sb3":
+        head, sep2, tail = rest.partition(":")
+        if sep2 and head.isidentifier() and not Path(rest).exists():
+            if head.upper() not in ALGORITHMS:
+                raise ValueError(f"agent {text!r}: unknown SB3 algorithm {head!r}; choose one "
+                                 f"of {', '.join(ALGORITHMS)}")
+            algo, rest = head.upper(), tail
+    path = _checkpoint(text, rest, ".zip" if kind == "sb3" else "")
+    return AgentSpec(kind, path, algo, text, label=f"{kind}:{path.stem}")
+
+
+def parse_agent_specs(text: str) -> list[AgentSpec]:
+    """A comma list of specs (``mppi,sb3:ppo.zip,random``); labels made unique."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise ValueError(f"expected a comma list of agents ({SPEC_FORMS}), got {text!r}")
+    if len(set(items)) != len(items):
+        raise ValueError(f"agents {text!r} name one agent twice")
+    specs, seen = [], set()
+    for item in items:
+        spec = parse_agent_spec(item)
+        label, n = spec.label, 2
+        while label in seen:
+            label, n = f"{spec.label}#{n}", n + 1
+        seen.add(label)
+        specs.append(dataclasses.replace(spec, label=label))
+    return specs
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentOptions:
+    """How to build the agents of one evaluation.
+
+    Attributes:
+        engine: MPPI's rollout engine (``auto``, ``mujoco``, ``mjx``, ``warp``).
+        num_samples, horizon: MPPI's K and T over the task's (None: the task's).
+        engine_options: ``KEY=VALUE`` fields of the engine's settings over the task's.
+        seed: the run's seed: MPPI's noise and the random agent's draws.
+    """
+
+    engine: str = "auto"
+    num_samples: int | None = None
+    horizon: int | None = None
+    engine_options: tuple[str, ...] = ()
+    seed: int = 0
+
+
+class RandomPolicy:
+    """Uniform actions from a Box action space; the i-th episode (i-th ``reset``) draws from
+    ``default_rng([seed, i])``, so a run is reproducible and every agent's episode i alike."""
+
+    def __init__(self, space: gym.spaces.Space, seed: int = 0) -> None:
+        if not isinstance(space, gym.spaces.Box):
+            raise TypeError(f"RandomPolicy needs a Box action space, got {space}")
+        self.low, self.high = np.asarray(space.low), np.asarray(space.high)
+        self.seed = seed
+        self._episodes = 0
+        self._rng = np.random.default_rng([seed, 0])
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start the next episode's draws (from ``seed`` where given)."""
+        self._rng = np.random.default_rng(seed if seed is not None
+                                          else [self.seed, self._episodes])
+        self._episodes += 1
+
+    def act(self, obs: Any) -> np.ndarray:
+        """(nu,) action, whatever the observation."""
+        return self._rng.uniform(self.low, self.high).astype(np.float32)
+
+
+@dataclasses.dataclass
+class LoadedAgent:
+    """An agent built from a spec, and what a report says of it (``settings``, JSON-able)."""
+
+    spec: AgentSpec
+    policy: Any
+    settings: dict[str, Any]
+
+    def close(self) -> None:
+        close = getattr(self.policy, "close", None)
+        if close is not None:
+            close()
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _check_shapes(spec: AgentSpec, obs: tuple[int, ...] | None, act: tuple[int, ...] | None,
+                  env: gym.Env) -> None:
+    """A ValueError unless the checkpoint's observation and action shapes are ``env``'s."""
+    want_obs, want_act = env.observation_space.shape or (), env.action_space.shape or ()
+    obs, act = tuple(obs or ()), tuple(act or ())
+    if obs != tuple(want_obs) or act != tuple(want_act):
+        env_id = env.spec.id if env.spec is not None else "this env"
+        raise ValueError(f"agent {spec.text!r} is not a policy for {env_id}: it takes "
+                         f"observations {tuple(obs)} and gives actions {tuple(act)}, the env has "
+                         f"{tuple(want_obs)} and {tuple(want_act)}")
+
+
+def sb3_algorithm(data: dict[str, Any]) -> str | None:
+    """Which SB3 algorithm saved ``data`` (the zip's ``data`` record), by the fields only that
+    algorithm saves; None if it cannot be told."""
+    if "policy_delay" in data:
+        return "TD3"
+    if "target_entropy" in data:
+        return "SAC"
+    if "clip_range" in data:
+        return "PPO"
+    if "rollout_buffer_class" in data or "normalize_advantage" in data:
+        return "A2C"
+    return None
+
+
+def _load_sb3(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
+    from mppi_gym.agents.baselines import SB3Policy, _sb3
+
+    _sb3()  # ImportError naming the rl extra where stable-baselines3 is missing
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    assert spec.path is not None
+    try:
+        data, _, _ = load_from_zip_file(spec.path, device="cpu", load_data=True)
+    except Exception as err:  # SB3 raises what the zip and pickle layers raise
+        raise ValueError(f"agent {spec.text!r}: {spec.path} is not a stable-baselines3 model "
+                         f"({type(err).__name__}: {err})") from None
+    if not isinstance(data, dict) or "observation_space" not in data:
+        raise ValueError(f"agent {spec.text!r}: {spec.path} holds no stable-baselines3 model")
+    _check_shapes(spec, data["observation_space"].shape, data["action_space"].shape, env)
+    algo = spec.algo or sb3_algorithm(data)
+    if algo is None:
+        raise ValueError(f"agent {spec.text!r}: cannot tell which algorithm saved {spec.path}; "
+                         f"name it, e.g. sb3:PPO:{spec.path}")
+    policy = SB3Policy.load(str(spec.path), algo=algo)
+    return LoadedAgent(spec, policy, {
+        "algorithm": algo, "path": str(spec.path.resolve()), "sha256": _sha256(spec.path),
+        "num_timesteps": int(getattr(policy.model, "num_timesteps", 0)),
+        "deterministic": policy.deterministic})
+
+
+def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
+    from mppi_gym.agents.brax_ppo import load_policy
+
+    assert spec.path is not None
+    try:
+        policy = load_policy(spec.path)
+    except ValueError as err:
+        raise ValueError(f"agent {spec.text!r}: {err}") from None
+    ckpt = policy.checkpoint
+    assert ckpt is not None
+    _check_shapes(spec, (ckpt.obs_size,), np.shape(ckpt.action_low), env)
+    return LoadedAgent(spec, policy, {
+        "path": str(spec.path.resolve()), "sha256": _sha256(spec.path),
+        "trained_on": ckpt.env_id,
+        "policy_hidden_layer_sizes": list(ckpt.policy_hidden_layer_sizes),
+        "normalize_observations": ckpt.normalize_observations})
+
+
+def _load_mppi(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> LoadedAgent:
+    from mppi_gym.agents.mppi import MPPIAgent
+    from mppi_gym.engines import engine_class, resolve_engine
+    from mppi_gym.settings import replace_from_strings
+
+    task = getattr(env.unwrapped, "task", None)
+    if task is None:
+        raise ValueError(f"agent 'mppi' needs an mppi_gym world (with a task), got {env!r}")
+    overrides: dict[str, Any] = {"seed": options.seed}
+    if options.num_samples is not None:
+        overrides["num_samples"] = options.num_samples
+    if options.horizon is not None:
+        overrides["horizon"] = options.horizon
+    config = dataclasses.replace(task.mppi, **overrides)
+    engine = resolve_engine(options.engine)
+    engine_class(engine)  # ImportError where the engine's optional packages are missing
+    settings = replace_from_strings(task.planner.engine(engine), list(options.engine_options))
+    agent = MPPIAgent(task, config, engine=engine, settings=settings)
+    engine_settings: Any = agent.engine.settings  # a frozen dataclass of that engine
+    return LoadedAgent(spec, agent, {
+        "engine": agent.engine_name, "engine_settings": dataclasses.asdict(engine_settings),
+        "config": dataclasses.asdict(agent.config),
+        "planner_randomization": dataclasses.asdict(agent.randomization)})
+
+
+def load_agent(spec: AgentSpec, env: gym.Env, options: AgentOptions | None = None) -> LoadedAgent:
+    """The agent ``spec`` names, for the world ``env``.
+
+    Raises:
+        ValueError: a checkpoint that is not a policy (or not one for ``env``'s observation and
+            action sizes), bad MPPI options.
+        ImportError: the extra an agent needs is not installed (``rl``, ``brax``, ``gpu``).
+    """
+    options = options or AgentOptions()
+    if spec.kind == "mppi":
+        return _load_mppi(spec, env, options)
+    if spec.kind == "random":
+        return LoadedAgent(spec, RandomPolicy(env.action_space, options.seed),
+                           {"seed": options.seed, "actions": "uniform over the action box"})
+    if spec.kind == "sb3":
+        return _load_sb3(spec, env)
+    if spec.kind == "brax":
+        return _load_brax(spec, env)
+    raise ValueError(f"unknown agent kind {spec.kind!r}; write it as {SPEC_FORMS}")
