@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from mppi_gym.bench.commands import add_bench_command, non_negative_int, positive_int
+from mppi_gym.bench.eval import add_eval_command
 from mppi_gym.bench.profile import add_profile_command
 from mppi_gym.bench.report import output_path
 from mppi_gym.bench.soak import add_soak_command
@@ -235,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_command(sub)
     add_profile_command(sub)
     add_soak_command(sub)
+    add_eval_command(sub)
     return parser
 
 

@@ -1,0 +1,346 @@
+"""``mppi-gym eval`` and ``mppi-gym compare``: agents on a task, with a report, plots and videos.
+
+    mppi-gym eval mppi_gym/PointNav-v0 --agent mppi --episodes 20 --out runs/mppi
+    mppi-gym eval mppi_gym/PointNav-v0 --agent sb3:ppo.zip --episodes 20 --video 2 --out runs/ppo
+    mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,sb3:ppo.zip,random --out runs/cmp
+
+Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
+episodes ``seed, seed + 1, ...`` of the same world, with a recorder
+(:class:`~mppi_gym.bench.eval_trace.TraceRecorder`) for the plots and videos. ``--out DIR``
+gets ``episodes.json`` (rewritten after every episode: date, command, machine, the agents'
+specs and settings, their summaries, one record per episode), the PNG plots of
+:mod:`~mppi_gym.bench.eval_plots` and, with ``--video K``, ``videos/LABEL_seedS.mp4`` for the
+first K episodes of each agent. stdout gets a table (or, with ``--json``, the summaries as
+JSON); stderr a progress bar when it is a terminal and ``--json`` is off.
+
+Every mistake that can be found before the first episode is (an unknown agent, a checkpoint
+that is missing or not a policy for this id, ``--episodes 0``, an unwritable ``--out``, no
+offscreen GL for ``--video``): one line ``error: ...`` and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import re
+import shlex
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mppi_gym.bench.commands import env_id_arg, non_negative_int, positive_int
+from mppi_gym.bench.eval_plots import AgentRun, plot_all, time_to_success
+from mppi_gym.bench.report import check_output_path
+from mppi_gym.engines import ENGINE_CHOICES
+
+__all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
+           "summary_table"]
+
+REPORT = "episodes.json"
+EVAL_EXTRAS = {"matplotlib": "matplotlib", "tqdm": "tqdm"}
+VIDEO_EXTRAS = {"imageio": "imageio", "imageio_ffmpeg": "imageio-ffmpeg"}
+
+
+def output_dir(text: str) -> Path:
+    """An argparse type: a folder the report, plots and videos can be written into."""
+    folder = Path(text)
+    try:
+        check_output_path(folder / REPORT)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"--out {text}: {err}") from None
+    return folder
+
+
+def _agent_specs(text: str) -> list[Any]:
+    from mppi_gym.agents.loading import parse_agent_specs
+
+    try:
+        return parse_agent_specs(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _agent_spec(text: str) -> list[Any]:
+    specs = _agent_specs(text)
+    if len(specs) != 1:
+        raise argparse.ArgumentTypeError(f"eval runs one agent, got {len(specs)}; use compare")
+    return specs
+
+
+def _options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("id", type=env_id_arg,
+                   help="task id, e.g. mppi_gym/PointNav-v0 (see `mppi-gym list`)")
+    p.add_argument("--out", required=True, type=output_dir, metavar="DIR",
+                   help="folder for episodes.json, the plots and the videos")
+    p.add_argument("--episodes", type=positive_int, default=10, help="episodes per agent")
+    p.add_argument("--seed", type=non_negative_int, default=0,
+                   help="episode i uses seed + i; also MPPI's and the random agent's seed")
+    p.add_argument("--video", type=non_negative_int, default=0, metavar="K",
+                   help="MP4s of the first K episodes of each agent (offscreen GL)")
+    p.add_argument("--json", action="store_true",
+                   help="the summaries as JSON on stdout, no table and no progress bar")
+    p.add_argument("--engine", default="auto", choices=ENGINE_CHOICES,
+                   help="MPPI's rollout engine; auto = warp on a CUDA GPU, else mujoco")
+    p.add_argument("--samples", type=positive_int, default=None, help="MPPI's K (task default)")
+    p.add_argument("--horizon", type=positive_int, default=None, help="MPPI's T (task default)")
+    p.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="a field of MPPI's engine settings over the task's, e.g. nthread=1")
+    p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                   help="passed to gym.make, e.g. goal_pose=2 (VALUE as a Python literal)")
+
+
+def add_eval_command(subparsers: Any) -> None:
+    """Add ``eval`` and ``compare`` to the CLI's subparsers."""
+    forms = "mppi, random, sb3:PATH, sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH"
+    p = subparsers.add_parser(
+        "eval", help="evaluate one agent: report, summary table, plots, videos",
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agent", dest="agents", type=_agent_spec, default="mppi",
+                   metavar="SPEC", help=f"{forms} (default mppi)")
+    _options(p)
+    p.set_defaults(func=cmd_eval)
+    c = subparsers.add_parser(
+        "compare", help="evaluate several agents on the same seeds, side by side",
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    c.add_argument("--agents", required=True, type=_agent_specs, metavar="LIST",
+                   help=f"comma list of {forms}")
+    _options(c)
+    c.set_defaults(func=cmd_eval)
+
+
+# --------------------------------------------------------------------------- records, table
+
+
+def episode_record(label: str, result: Any, dt: float, video: Path | None,
+                   out: Path) -> dict[str, Any]:
+    """One episode of the report: ``EpisodeResult.summary()`` (seed, steps, is_success,
+    return, the last step's numeric info, act_ms_median) with the agent's label, act-time
+    percentiles, the time to success and the video's path (relative to ``out``) or None."""
+    times = 1e3 * np.asarray(result.act_times_s)
+    p50, p95, p99 = (np.percentile(times, [50, 95, 99]) if times.size else [np.nan] * 3)
+    tts = time_to_success(result, dt)
+    return {"agent": label, **result.summary(), "act_ms_p50": float(p50),
+            "act_ms_p95": float(p95), "act_ms_p99": float(p99),
+            "time_to_success": None if np.isnan(tts) else tts,
+            "video": str(video.relative_to(out)) if video is not None else None}
+
+
+def _same_keys(rows: list[dict[str, Any]]) -> None:
+    """Give every row every key any row has (None where it had none): one schema for all."""
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    for r in rows:
+        for k in keys:
+            r.setdefault(k, None)
+
+
+def summary_table(runs: Sequence[AgentRun]) -> str:
+    """Agents side by side: success rate, return, every metric (mean ± std over episodes),
+    time to success and act-time percentiles."""
+    from mppi_gym.evaluation import summarize
+
+    pm = "±" if "utf" in (getattr(sys.stdout, "encoding", "") or "").lower() else "+-"
+
+    def stat(values: Sequence[float | None]) -> str:
+        """mean ± std of the finite values, with their count where some are missing."""
+        v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+        if not v.size:
+            return "-"
+        count = "" if len(v) == len(values) else f" (n={len(v)})"
+        return f"{v.mean():.4g} {pm} {v.std():.3g}{count}"
+
+    summaries = [summarize(r.results) for r in runs]
+    rows: list[tuple[str, list[str]]] = [
+        ("episodes", [str(s["episodes"]) for s in summaries]),
+        ("success rate", [f"{s['successes']}/{s['episodes']} ({100 * s['success_rate']:.1f} %)"
+                          for s in summaries]),
+        ("return", [stat([r.episode_return for r in run.results]) for run in runs]),
+        ("time to success [s]", [stat([time_to_success(r, run.traces[0].dt if run.traces
+                                                         else 1.0) for r in run.results])
+                                 for run in runs])]
+    keys = sorted({k for s in summaries for k in s["metrics"]} - {"is_success"})
+    for key in keys:
+        rows.append((key, [stat([r.metrics.get(key, np.nan) for r in run.results])
+                           for run in runs]))
+    for q in ("p50", "p95", "p99"):
+        rows.append((f"act time {q} [ms]", [f"{s['act_ms'][q]:.2f}" for s in summaries]))
+    head = ["", *[r.label for r in runs]]
+    widths = [max(len(head[0]), *(len(name) for name, _ in rows))]
+    widths += [max(len(head[i + 1]), *(len(cells[i]) for _, cells in rows))
+               for i in range(len(runs))]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)).rstrip()]
+    lines += ["  ".join(c.ljust(w) for c, w in zip([name, *cells], widths, strict=True)).rstrip()
+              for name, cells in rows]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def progress_enabled(stream: Any, json_output: bool) -> bool:
+    """Draw a progress bar on ``stream``: only on a terminal, never under ``--json``."""
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty is not None and isatty() and not json_output)
+
+
+def _check_extras(video: bool) -> None:
+    needed = {**EVAL_EXTRAS, **(VIDEO_EXTRAS if video else {})}
+    missing = [pip for module, pip in needed.items() if importlib.util.find_spec(module) is None]
+    if missing:
+        raise SystemExit(f"error: mppi-gym eval needs {', '.join(missing)}: "
+                         "pip install 'mppi_gym[eval]'")
+
+
+def _world(args: argparse.Namespace) -> Any:
+    import gymnasium as gym
+
+    kwargs = dict(args.env_kwargs)
+    if args.video:
+        kwargs["render_mode"] = "rgb_array"
+    try:
+        env = gym.make(args.id, **kwargs)
+    except (TypeError, ValueError, FileNotFoundError) as err:  # a bad --env-kwarg
+        raise SystemExit(f"error: {args.id}: {err}") from None
+    try:  # options checked only when an episode is drawn fail now
+        env.reset(seed=args.seed)
+    except (TypeError, ValueError, RuntimeError) as err:
+        env.close()
+        raise SystemExit(f"error: {args.id}: reset(seed={args.seed}) failed with these "
+                         f"options: {err}") from None
+    return env
+
+
+def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
+    """The world and the agents; every mistake found here is ``SystemExit("error: ...")``."""
+    from mppi_gym.agents.loading import AgentOptions, load_agent
+    from mppi_gym.bench.eval_video import check_rendering, prepare_offscreen_gl, release_renderer
+
+    if not any(s.kind == "mppi" for s in args.agents) and (
+            args.samples is not None or args.horizon is not None or args.engine_option):
+        raise SystemExit("error: --samples, --horizon and --engine-option set MPPI, and no "
+                         "agent is mppi")
+    _check_extras(bool(args.video))
+    if args.video:
+        try:
+            prepare_offscreen_gl()
+        except ValueError as err:
+            raise SystemExit(f"error: {err}") from None
+    env = _world(args)
+    options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
+                           engine_options=tuple(args.engine_option), seed=args.seed)
+    agents: list[Any] = []
+    try:
+        if args.video:
+            check_rendering(env, args.seed)
+        for spec in args.agents:
+            agents.append(load_agent(spec, env, options))
+    except (TypeError, ValueError, ImportError) as err:
+        for agent in agents:
+            agent.close()
+        env.close()
+        release_renderer(env)
+        raise SystemExit(f"error: {err}") from None
+    return env, agents
+
+
+def _strict(x: Any) -> Any:
+    """``x`` with NaN and infinite floats as None: strict JSON for a pipeline."""
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_strict(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def _safe(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", label)
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Run every agent of ``args.agents`` (eval: one) and write the report, plots, videos.
+    0 when all ran; 130 after Ctrl-C (the finished episodes kept, the report marked)."""
+    from tqdm import tqdm
+
+    from mppi_gym.bench.eval_trace import TraceRecorder
+    from mppi_gym.bench.eval_video import Mp4Writer, release_renderer, render_frame
+    from mppi_gym.bench.report import IncrementalReport
+    from mppi_gym.evaluation import run_episodes, summarize
+
+    env, agents = _setup(args)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    fps = float(env.metadata.get("render_fps") or 30)
+    dt = float(env.unwrapped.dt)
+    quiet = args.json
+    entries = [{"label": a.spec.label, "spec": a.spec.text, "kind": a.spec.kind,
+                "settings": a.settings, "summary": None} for a in agents]
+    report = IncrementalReport(out / REPORT, {
+        "complete": False, "stopped": None, "env_id": args.id, "env_kwargs": args.env_kwargs,
+        "seed": args.seed, "episodes_per_agent": args.episodes, "agents": entries,
+        "episodes": [], "files": []}, "mppi-gym " + shlex.join(args.argv))
+    show = progress_enabled(sys.stderr, args.json)
+    runs: list[AgentRun] = []
+    recorder: TraceRecorder | None = None
+    code = 0
+    try:
+        for agent, entry in zip(agents, entries, strict=True):
+            label = agent.spec.label
+
+            def open_video(seed: int, label: str = label) -> Mp4Writer:
+                return Mp4Writer(out / "videos" / f"{_safe(label)}_seed{seed}.mp4", fps)
+
+            recorder = TraceRecorder(args.video, open_video, render_frame)
+            run = AgentRun(label, [], recorder.traces)
+            runs.append(run)
+            if not quiet:
+                print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
+                      file=sys.stderr)
+            with tqdm(total=args.episodes, desc=label, unit="episode", file=sys.stderr,
+                      disable=not show, dynamic_ncols=True) as bar:
+
+                def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
+                         bar: Any = bar, recorder: TraceRecorder = recorder) -> None:
+                    run.results.append(result)
+                    video = recorder.traces[i].video
+                    entry["summary"] = summarize(run.results)
+                    report.add("episodes", episode_record(run.label, result, dt, video, out))
+                    bar.update(1)
+                    bar.set_postfix(successes=sum(r.is_success for r in run.results))
+
+                run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
+                             recorder=recorder)
+    except KeyboardInterrupt:
+        report.doc["stopped"] = "KeyboardInterrupt"
+        code = 130
+    except Exception as err:  # recorded in the report, then raised on with its traceback
+        report.update(stopped=f"{type(err).__name__}: {err}")
+        raise
+    finally:
+        if recorder is not None:
+            recorder.close_video()
+        for agent in agents:
+            agent.close()
+        env.close()
+        release_renderer(env)
+    files = [str(p.relative_to(out)) for p in plot_all(runs, out)]
+    files += sorted(str(t.video.relative_to(out)) for r in runs for t in r.traces if t.video)
+    _same_keys(report.doc["episodes"])
+    report.update(complete=code == 0, files=files)
+    finished = [r for r in runs if r.results]
+    if args.json:
+        print(json.dumps(_strict({"env_id": args.id, "out": str(out), "complete": code == 0,
+                                  "summaries": {r.label: summarize(r.results) for r in finished},
+                                  "files": files})))
+    elif finished:
+        print(f"\n{args.id}, seeds {args.seed}..{args.seed + args.episodes - 1}")
+        print(summary_table(finished))
+        print(f"wrote {out / REPORT} and {', '.join(files)} in {out}", file=sys.stderr)
+    if code:
+        print(f"stopped (KeyboardInterrupt); {out / REPORT} holds the finished episodes, "
+              "marked incomplete", file=sys.stderr)
+    return code
