@@ -331,11 +331,15 @@ def no_episodes(monkeypatch):
 
 
 @pytest.mark.parametrize("case", ["kind", "missing", "sb3 obs", "brax obs", "episodes", "out",
-                                  "mppi flags"])
+                                  "read-only out", "mppi flags"])
 def test_bad_input_is_one_line_before_any_episode(case, tmp_path, sb3_models, no_episodes,
                                                   capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    if case == "read-only out" and os.access(locked, os.W_OK):
+        pytest.skip("this user (root) may write into a read-only folder")
     args, message = {
         "kind": (["--agent", "dqn"], "unknown agent kind 'dqn'"),
         "missing": (["--agent", f"sb3:{tmp_path}/none.zip"], "does not exist"),
@@ -345,10 +349,34 @@ def test_bad_input_is_one_line_before_any_episode(case, tmp_path, sb3_models, no
                      f"is not a policy for {ENV}: it takes observations (5,)"),
         "episodes": (["--episodes", "0"], "--episodes: must be >= 1"),
         "out": (["--out", str(blocker / "sub")], "is a file, not a directory"),
+        "read-only out": (["--out", str(locked / "sub")], "is not writable"),
         "mppi flags": (["--agent", "random", "--samples", "8"], "no agent is mppi"),
     }[case]
-    out = ["--out", str(tmp_path / "out")] if case != "out" else []
+    out = [] if case.endswith("out") else ["--out", str(tmp_path / "out")]
     assert run(["eval", ENV, *SHORT, *out, *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], err
     assert not (tmp_path / "out" / "episodes.json").exists()
+
+
+def test_ctrl_c_keeps_the_finished_episodes(tmp_path, monkeypatch, capsys):
+    import mppi_gym.evaluation
+
+    real, calls = mppi_gym.evaluation.run_episode, []
+
+    def second_interrupted(env, policy, seed, recorder=None):
+        calls.append(seed)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(env, policy, seed, recorder)
+
+    monkeypatch.setattr(mppi_gym.evaluation, "run_episode", second_interrupted)
+    out = tmp_path / "stopped"
+    assert run(["eval", ENV, "--agent", "random", "--episodes", "3", *SHORT,
+                "--out", str(out)]) == 130
+    report = json.loads((out / "episodes.json").read_text())
+    assert report["complete"] is False and report["stopped"] == "KeyboardInterrupt"
+    assert [e["seed"] for e in report["episodes"]] == [0]
+    assert report["agents"][0]["summary"]["episodes"] == 1
+    assert set(report["files"]) == PLOTS  # drawn from the episode that finished
+    assert "holds the finished episodes" in capsys.readouterr().err

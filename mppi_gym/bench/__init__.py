@@ -7,6 +7,8 @@
 - :mod:`~mppi_gym.bench.scenes`: the capsule-arm push scene and scenes from MJCF files.
 - :mod:`~mppi_gym.bench.rollouts`, :mod:`~mppi_gym.bench.agents`: the two benchmarks.
 - :mod:`~mppi_gym.bench.commands`: the ``bench`` subcommand.
+- :mod:`~mppi_gym.bench.eval`: ``eval`` and ``compare`` (with ``eval_trace``, the per-step
+  recorder, ``eval_plots`` and ``eval_video``).
 
 This package sits on top: it may import every other part of ``mppi_gym``, nothing below it
 imports it (except the CLI and the reports that take its provenance). Importing it is light;

@@ -96,16 +96,19 @@ def _options(p: argparse.ArgumentParser) -> None:
 def add_eval_command(subparsers: Any) -> None:
     """Add ``eval`` and ``compare`` to the CLI's subparsers."""
     forms = "mppi, random, sb3:PATH, sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH"
+    examples = "examples:\n" + __doc__.split("\n\n")[1]
     p = subparsers.add_parser(
         "eval", help="evaluate one agent: report, summary table, plots, videos",
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+        description="Evaluate one agent on a task: report, summary table, plots, videos.",
+        epilog=examples, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agent", dest="agents", type=_agent_spec, default="mppi",
                    metavar="SPEC", help=f"{forms} (default mppi)")
     _options(p)
     p.set_defaults(func=cmd_eval)
     c = subparsers.add_parser(
         "compare", help="evaluate several agents on the same seeds, side by side",
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+        description="Evaluate several agents on the same seeds: one report, table and plots.",
+        epilog=examples, formatter_class=argparse.RawDescriptionHelpFormatter)
     c.add_argument("--agents", required=True, type=_agent_specs, metavar="LIST",
                    help=f"comma list of {forms}")
     _options(c)
