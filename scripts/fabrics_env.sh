@@ -4,7 +4,7 @@
 # fabrics runs there as a planner process (mppi_gym/agents/fabrics/server.py) that
 # mppi_gym.agents.fabrics.FabricsAgent starts; nothing of mppi_gym is installed in it.
 #
-#   bash scripts/fabrics_env.sh [DIR]     # DIR defaults to .venv-fabrics in the repository
+#   bash scripts/fabrics_env.sh [DIR]     # DIR: .venv-fabrics; a relative DIR is from the repo root
 #
 # About 1.5 minutes on a 2-core machine with a warm pip cache (evdev, a pynput dependency,
 # builds from source). The pins are the versions the committed benchmarks/fabrics/ runs used.
