@@ -8,6 +8,7 @@ and scene (:meth:`Task.sample_episode`) and keeps the record of success and metr
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -145,6 +146,32 @@ class TaskEnv(MujocoEnv):
         self._episode = episode
         self._steps = 0
         self._metrics = self.task.episode_metrics(self.model, self.data, episode)
+        return self._get_obs()
+
+    def set_goal(self, goal: Any) -> np.ndarray:
+        """Move the running episode's goal to ``goal`` (goal_dim,), e.g. from a viewer.
+
+        The next observations carry it (so the planner sees it), the world's goal marker moves
+        there (:meth:`Task.show_goal`) and the episode's metrics start a new record against it
+        from the current state (success, path length and contacts count from the change).
+        Returns the observation (obs_dim,) with the new goal.
+        """
+        if self._episode is None:
+            raise gym.error.ResetNeeded("call reset() before set_goal()")
+        try:
+            value = np.array(goal, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"goal must be {self.task.goal_dim} numbers, got {goal!r}: {err}"
+                            ) from None
+        if value.shape != (self.task.goal_dim,):
+            raise ValueError(f"goal has shape {value.shape}, expected ({self.task.goal_dim},) "
+                             f"for task {type(self.task).__name__}")
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"goal holds NaN or inf: {value}")
+        episode = dataclasses.replace(self._episode, goal=value)
+        metrics = self.task.episode_metrics(self.model, self.data, episode)  # may refuse it
+        self.task.show_goal(self.model, self.data, value)
+        self._episode, self._metrics = episode, metrics
         return self._get_obs()
 
     def _get_obs(self) -> np.ndarray:
