@@ -85,9 +85,12 @@ def realtime_table(summary: dict[str, Any]) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
-def run_realtime(args: argparse.Namespace, env: Any, agent: Any) -> int:
+def run_realtime(args: argparse.Namespace, env: Any, agent: Any,
+                 on_loop: Callable[[RealtimeLoop], None] | None = None) -> int:
     """``mppi-gym run ID --realtime``: the episodes in real time, the figures on stdout and
-    (``--json``) in a report rewritten after every episode. 0, or 130 on Ctrl-C."""
+    (``--json``) in a report rewritten after every episode. 0, or 130 on Ctrl-C.
+    ``on_loop(loop)``, when given, is called once the loop is built, before it runs (the
+    viewer appends its ``on_plan`` / ``on_step`` hooks there)."""
     from mppi_gym.bench.report import IncrementalReport
     from mppi_gym.evaluation import run_record
 
@@ -96,6 +99,8 @@ def run_realtime(args: argparse.Namespace, env: Any, agent: Any) -> int:
         loop = RealtimeLoop(env, AgentPlanner(agent), settings)
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
+    if on_loop is not None:
+        on_loop(loop)
     episodes = None if args.duration is not None else args.episodes
     how = (f"for {args.duration:g} s" if args.duration is not None
            else f"{args.episodes} episodes")
