@@ -27,7 +27,13 @@ FORBIDDEN = {
     "evaluation": ("mppi_gym.bench", "mppi_gym.cli", "mppi_gym.envs"),
     "bench": ("mppi_gym.cli",),
     "realtime": ("mppi_gym.cli", "mppi_gym.viewer"),  # a viewer hooks into the loop
+    "viewer": ("mppi_gym.cli",),  # with the commands: it imports envs, agents and realtime
 }
+# ... and no layer below the commands imports the viewer.
+for _layer in ("settings", "randomization", "robots", "engines", "tasks", "agents", "envs",
+               "evaluation", "bench"):
+    if "mppi_gym." not in FORBIDDEN[_layer]:
+        FORBIDDEN[_layer] = (*FORBIDDEN[_layer], "mppi_gym.viewer")
 
 
 def imports(path: Path) -> set[str]:
