@@ -1,4 +1,4 @@
-"""``mppi-gym``: list the tasks, run MPPI on one, benchmark, profile and soak the engines.
+"""``mppi-gym``: list the tasks, run MPPI on one, benchmark, profile and soak the engines, view.
 
     mppi-gym list
     mppi-gym run mppi_gym/PointNav-v0 --episodes 100 --seed 0 --json benchmarks/point_nav.json
@@ -8,6 +8,7 @@
     mppi-gym bench --engines warp,mjx --ks 1024 --agent mppi_gym/PandaPush-v0 --json b.json
     mppi-gym profile --env mppi_gym/PandaPush-v0 --k 1024 --agent --json p.json
     mppi-gym soak --env mppi_gym/PointNav-v0 --calls 100000 --json soak.json
+    mppi-gym view mppi_gym/PointNav-v0 --samples 64 --port 8080
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from mppi_gym.bench.commands import add_bench_command, non_negative_int, positiv
 from mppi_gym.bench.eval import add_eval_command
 from mppi_gym.bench.profile import add_profile_command
 from mppi_gym.bench.report import output_path
+from mppi_gym.bench.reproduce import add_reproduce_command
 from mppi_gym.bench.soak import add_soak_command
 from mppi_gym.engines import ENGINE_CHOICES
 from mppi_gym.envs.registry import TASKS, task_spec
@@ -33,6 +35,12 @@ from mppi_gym.realtime.commands import (
     add_serve_command,
     check_realtime_arguments,
     run_realtime,
+)
+from mppi_gym.viewer.commands import (
+    add_view_command,
+    add_viewer_arguments,
+    check_viewer_arguments,
+    realtime_viewer,
 )
 
 
@@ -165,12 +173,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     says that the run is incomplete and why."""
     _check_id(args.id)
     check_realtime_arguments(args)
+    check_viewer_arguments(args)
     from mppi_gym.bench.report import IncrementalReport
     from mppi_gym.evaluation import run_episodes, run_record, summarize
 
     env, agent = _world_and_agent(args)
     if args.realtime:  # the world in wall-clock time, the planner in its own thread
-        return run_realtime(args, env, agent)
+        with realtime_viewer(args, env, agent) as on_loop:  # --viewer: the page on its hooks
+            return run_realtime(args, env, agent, on_loop=on_loop)
     config = agent.config
     print(f"{args.id}: MPPI with engine {agent.engine_name}, K={config.num_samples}, "
           f"T={config.horizon}, {args.episodes} episodes from seed {args.seed}", file=sys.stderr)
@@ -231,12 +241,15 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a field of the engine's settings over the task's, e.g. "
                           "iterations=4 or device=cpu for warp (see mppi_gym.settings)")
     add_realtime_arguments(run)
+    add_viewer_arguments(run)
     run.set_defaults(func=cmd_run)
     add_serve_command(sub, _world_and_agent)
     add_bench_command(sub)
     add_profile_command(sub)
     add_soak_command(sub)
     add_eval_command(sub)
+    add_reproduce_command(sub)
+    add_view_command(sub, _world_and_agent)
     return parser
 
 
