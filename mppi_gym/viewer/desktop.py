@@ -12,6 +12,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import mujoco
@@ -70,13 +71,35 @@ def draw_traces(scene: mujoco.MjvScene, traces: PlanTraces) -> int:
     return drawn
 
 
+class _Window:
+    """A passive viewer and its thread: closing joins the thread, since a viewer thread still
+    tearing down when the interpreter exits crashes it (seen under Xvfb)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, key: Any,
+                 camera: Mapping[str, Any]) -> None:
+        import mujoco.viewer
+
+        before = set(threading.enumerate())
+        self.handle = mujoco.viewer.launch_passive(model, data, key_callback=key)
+        self.threads = [t for t in threading.enumerate() if t not in before]
+        with self.handle.lock():  # the task's default camera (Task.camera), as the world's
+            for name, value in camera.items():
+                if name in ("distance", "elevation", "azimuth"):
+                    setattr(self.handle.cam, name, float(value))
+                elif name == "lookat":
+                    self.handle.cam.lookat[:] = value
+
+    def close(self) -> None:
+        self.handle.close()
+        for thread in self.threads:
+            thread.join(timeout=5.0)
+
+
 def run_desktop(env: Any, agent: Any, seed: int = 0, trace: str | None = None,
                 max_steps: int | None = None) -> None:
     """MPPI on ``env`` in MuJoCo's passive viewer until its window is closed (or
     ``max_steps`` world steps). A world that swaps its model at reset (``randomize_world``)
     gets a new window."""
-    import mujoco.viewer
-
     check_display()
     world, task = env.unwrapped, env.unwrapped.task
     source = TraceSource(task, trace)
@@ -95,7 +118,8 @@ def run_desktop(env: Any, agent: Any, seed: int = 0, trace: str | None = None,
     episode, steps, planned = 0, 0, False
     obs, _ = env.reset(seed=seed)
     agent.reset()
-    handle = mujoco.viewer.launch_passive(world.model, world.data, key_callback=key)
+    window = _Window(world.model, world.data, key, task.camera)
+    handle = window.handle
     try:
         while handle.is_running() and (max_steps is None or steps < max_steps):
             start = time.perf_counter()
@@ -123,10 +147,10 @@ def run_desktop(env: Any, agent: Any, seed: int = 0, trace: str | None = None,
                 obs, _ = env.reset(seed=seed + episode)
                 agent.reset()
                 if world.model is not model:  # a new model: a new window for it
-                    handle.close()
-                    handle = mujoco.viewer.launch_passive(world.model, world.data,
-                                                          key_callback=key)
+                    window.close()
+                    window = _Window(world.model, world.data, key, task.camera)
+                    handle = window.handle
             planned = False
             time.sleep(max(0.0, task.control_dt - (time.perf_counter() - start)))
     finally:
-        handle.close()
+        window.close()
