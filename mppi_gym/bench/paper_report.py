@@ -305,8 +305,12 @@ def markdown(results: Mapping[str, Any], command: str) -> str:
         if exp["groups"]:
             lines += [*_group_table(exp, columns, heads), "", "Per goal:", ""]
         lines += _table(exp, columns, heads)
-        notes = [f"- {r['label']}: {r['note']}" for r in exp["rows"] if r["note"]]
-        lines += ["", *dict.fromkeys(notes)] if notes else []
+        notes: dict[str, list[str]] = {}  # a note -> the rows it is for
+        for r in exp["rows"]:
+            if r["note"]:
+                notes.setdefault(r["note"], []).append(r["label"])
+        lines += ["", *(f"- {', '.join(labels)}: {note}" for note, labels in notes.items())
+                  ] if notes else []
         if exp["refused"]:
             lines += ["", "Committed runs not imported (their settings are not the row's):", ""]
             lines += [f"- `{r['source']}`" + (f" run {r['index']}" if r["index"] is not None
