@@ -62,6 +62,9 @@ def test_settings_resolve_per_engine_and_quick():
     k = paper_runs.resolve_settings(pick, "warp", samples=64)
     assert k.file_name == "3_mobile_pick_place_warp_k64.json"
     assert gpu.file_name == "3_mobile_pick_place_warp.json"
+    (fabrics,) = find_rows("1_point_nav_fabrics")
+    assert paper_runs.resolve_settings(fabrics, "warp", samples=64).file_name == (
+        "1_point_nav_fabrics_fabrics.json")  # fabrics has no engine and no K
 
 
 @pytest.fixture(scope="module")

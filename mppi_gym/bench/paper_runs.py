@@ -134,7 +134,7 @@ def resolve_settings(row: PaperRow, engine: str, samples: int | None = None,
         horizon = config["horizon"]
     return RunSettings(row.key, row.agent, row.env_id, norm(env_kwargs), engine, episodes,
                        run.seed if run.seed is not None else row.seed, k, horizon,
-                       explicit_k=samples is not None)
+                       explicit_k=samples is not None and row.agent != "fabrics")
 
 
 def _seeds(seeds: Sequence[Any]) -> str:
