@@ -273,12 +273,16 @@ def test_run_realtime_viewer_shows_the_plans_and_moves_the_goal(capsys):
 # --------------------------------------------------------------------------- the browser
 
 # Counts what the page asks WebGL to draw: instanced draws by instance count (viser draws a
-# line-segments node as one instanced draw of its segments) and the most plain draws in one
-# frame (three.js clears before each frame).
+# line-segments node as one instanced draw of its segments), and, per frame (three.js clears
+# before each), the plain draws by vertex count; ``most`` keeps each one's largest frame.
 DRAW_COUNTER = """
 (() => {
-  const seen = {instances: {}, frameDraws: 0, maxFrameDraws: 0};
+  const seen = {instances: {}, frame: {}, most: {}};
   window.__mppiDraws = seen;
+  const count = (key) => {
+    seen.frame[key] = (seen.frame[key] || 0) + 1;
+    seen.most[key] = Math.max(seen.most[key] || 0, seen.frame[key]);
+  };
   for (const ctx of [window.WebGL2RenderingContext, window.WebGLRenderingContext]) {
     if (!ctx) continue;
     const proto = ctx.prototype;
@@ -291,19 +295,20 @@ DRAW_COUNTER = """
         return orig.apply(this, args);
       };
     }
-    for (const name of ["drawElements", "drawArrays"]) {
-      const orig = proto[name];
-      proto[name] = function (...args) {
-        seen.frameDraws += 1;
-        seen.maxFrameDraws = Math.max(seen.maxFrameDraws, seen.frameDraws);
-        return orig.apply(this, args);
-      };
-    }
-    const clear = proto.clear;
-    proto.clear = function (...args) { seen.frameDraws = 0; return clear.apply(this, args); };
+    const elements = proto.drawElements, arrays = proto.drawArrays, clear = proto.clear;
+    proto.drawElements = function (...args) {
+      count("all"); count(args[1]); return elements.apply(this, args);
+    };
+    proto.drawArrays = function (...args) {
+      count("all"); count(args[2]); return arrays.apply(this, args);
+    };
+    proto.clear = function (...args) { seen.frame = {}; return clear.apply(this, args); };
   }
 })();
 """
+# Indices three.js draws for viser's shapes: a cylinder of 32 sides (32 x 6 on the side, 32 x 3
+# on each cap) and a box (6 faces x 2 triangles).
+CYLINDER_INDICES, BOX_INDICES = 384, 36
 
 
 def field(label: str) -> str:
@@ -340,7 +345,8 @@ def chromium() -> str:
                 "python -m playwright install chromium")
 
 
-def test_the_page_draws_the_scene_and_k_traces_and_its_goal_and_weights_reach_the_planner(world, agent):
+def test_the_page_draws_the_scene_and_traces_and_its_goal_and_weights_reach_the_planner(
+        world, agent):
     pytest.importorskip("viser")
     executable = chromium()
     from playwright.sync_api import sync_playwright
@@ -377,10 +383,14 @@ def test_the_page_draws_the_scene_and_k_traces_and_its_goal_and_weights_reach_th
             page.add_init_script(DRAW_COUNTER)
             page.goto(viewer.url)
             # The page drew the K traces (one instanced draw of K T segments) and, in one
-            # frame, at least one draw per shape of the world.
+            # frame, every cylinder and box of the world and a draw per shape.
+            kinds = [shape.kind for shape in drawn.shapes]
             page.wait_for_function(
                 f"(window.__mppiDraws.instances[{K * horizon}] || 0) > 0"
-                f" && window.__mppiDraws.maxFrameDraws >= {len(drawn.shapes)}")
+                f" && window.__mppiDraws.most.all >= {len(drawn.shapes)}"
+                f" && window.__mppiDraws.most[{CYLINDER_INDICES}] >= {kinds.count('cylinder')}"
+                f" && window.__mppiDraws.most[{BOX_INDICES}] >= {kinds.count('box')}")
+            assert kinds.count("cylinder") >= 6  # PointNav: five obstacles and the goal
             assert page.evaluate(f"window.__mppiDraws.instances[{horizon}]") >= 1  # mean, best
             # A new goal typed into the page and set: the next plan is made for it.
             goal = np.round(first.goal + np.array([0.5, -0.25]), 3)

@@ -41,7 +41,7 @@ def add_shape(scene: Any, name: str, shape: Shape) -> Any:
                                    scale=(float(size[0]), float(size[1]), float(size[2])))
     if shape.kind == "cylinder":
         return scene.add_cylinder(name, radius=float(size[0]), height=float(2 * size[1]),
-                                  color=color, opacity=opacity)
+                                  color=color, opacity=opacity, radial_segments=32)
     if shape.kind == "capsule":
         import trimesh  # a dependency of viser
 
