@@ -6,8 +6,9 @@
 # Usage: scripts/mobile_device.sh OUT_DIR [RUN ...]
 #   RUN: box_A box_B sphere_A sphere_B diff_A diff_B (the default: all six) or pick
 #   (MobilePickPlace, no start pose; run it alone when its act time matters).
-# EPISODES (default 20) per run; RUN_LIMIT seconds per run (default none): a run past it gets
-# SIGINT, which ends it as Ctrl-C does, its finished episodes kept in the JSON.
+# EPISODES (default 20) per run; RUN_LIMIT seconds per run (default none): a run past it is
+# stopped (SIGTERM; background jobs ignore SIGINT), its finished episodes kept in the JSON
+# (which is rewritten after every episode and then says "complete": false).
 set -u
 out=${1:?usage: scripts/mobile_device.sh OUT_DIR [RUN ...]}; shift
 runs=${*:-box_A box_B sphere_A sphere_B diff_A diff_B}
@@ -25,7 +26,7 @@ for run in $runs; do
   task=${run%_*}; start=${run#*_}
   if [ "$task" = pick ]; then opts=(); name=${names[$task]}
   else opts=(--env-kwarg "start='$start'"); name=${names[$task]}_$start; fi
-  timeout -s INT "${RUN_LIMIT:-0}" python -m mppi_gym.cli run "mppi_gym/${ids[$task]}" --engine warp --samples 1024 \
+  timeout -k 5 "${RUN_LIMIT:-0}" python -m mppi_gym.cli run "mppi_gym/${ids[$task]}" --engine warp --samples 1024 \
     --episodes "${EPISODES:-20}" --seed "${seeds[$task]}" "${opts[@]}" \
     --json "$out/${name}_warp_k1024.json" > "$out/$run.log" 2>&1 &
 done
