@@ -78,13 +78,17 @@ def test_hidden_and_transparent_shapes_are_left_out_and_edits_are_seen():
       <geom name="collision" type="box" size="0.1 0.1 0.1" group="3"/>
       <geom name="clear" type="sphere" size="0.1" rgba="1 1 1 0"/>
       <geom name="tet" type="mesh" mesh="tet"/>
-      <site name="marker" type="ellipsoid" size="0.1 0.2 0.3"/>
+      <site name="marker" type="ellipsoid" size="0.1 0.2 0.3" pos="0 0 0.5"/>
     </worldbody></mujoco>""")
     shapes = {s.name: s for s in scene_shapes(model)}
     assert set(shapes) == {"geom/shown", "geom/tet", "site/marker"}
     assert shapes["geom/tet"].vertices.shape == (4, 3) and shapes["geom/tet"].faces.shape[1] == 3
     before = geometry_signature(model)
-    model.geom_size[0, 0] = 0.3  # a scene edit between episodes
+    model.site_pos[0] = (1.0, 2.0, 0.0)  # a moved marker is only posed again
+    assert geometry_signature(model) == before
+    pos, _ = PoseReader(model).poses([shapes["site/marker"]], np.zeros(model.nq))
+    assert np.allclose(pos, [[1.0, 2.0, 0.0]])
+    model.geom_size[0, 0] = 0.3  # a scene edit between episodes: the shapes are made again
     assert geometry_signature(model) != before
 
 
@@ -402,6 +406,8 @@ def test_the_page_draws_the_scene_and_traces_and_its_goal_and_weights_reach_the_
             assert after is not None, errors
             assert np.allclose(after.goal, goal) and not np.allclose(after.goal, first.goal)
             assert np.allclose(world.unwrapped.model.site("goal").pos[:2], goal)
+            marker = [s.name for s in drawn.shapes].index("site/goal")
+            assert np.allclose(drawn.nodes[marker].position[:2], goal)  # moved in the scene
             assert after.step == first.step == 0  # paused: planned again, no step taken
             # Step (while paused) moves the world exactly one step and plans again.
             page.get_by_role("button", name="Step").click(force=True)

@@ -95,10 +95,11 @@ def scene_shapes(model: mujoco.MjModel, groups: Sequence[int] = VISIBLE_GROUPS) 
 
 
 def geometry_signature(model: mujoco.MjModel) -> tuple[int, bytes]:
-    """Changes when what :func:`scene_shapes` draws changes: another model, or sizes, colours
-    or positions written into it (a task's per-episode scene edits)."""
-    parts = (model.geom_size, model.geom_rgba, model.geom_pos, model.geom_quat,
-             model.site_size, model.site_rgba, model.site_pos, model.site_quat, model.mat_rgba)
+    """Changes when the shapes :func:`scene_shapes` lists change: another model, or sizes or
+    colours written into it (a task's per-episode scene edits). Moved shapes (an edited
+    position, a goal marker) keep their signature: :class:`PoseReader` poses them."""
+    parts = (model.geom_size, model.geom_rgba, model.geom_group, model.site_size,
+             model.site_rgba, model.site_group, model.mat_rgba)
     return id(model), b"".join(np.ascontiguousarray(p).tobytes() for p in parts)
 
 
