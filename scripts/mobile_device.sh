@@ -6,7 +6,8 @@
 # Usage: scripts/mobile_device.sh OUT_DIR [RUN ...]
 #   RUN: box_A box_B sphere_A sphere_B diff_A diff_B (the default: all six) or pick
 #   (MobilePickPlace, no start pose; run it alone when its act time matters).
-# EPISODES (default 20) per run; RUN_LIMIT seconds per run (default none): a run past it is
+# EPISODES (default 20) per push run, PICK_EPISODES (default 10) for pick; WARMUP=0 skips
+# the kernel build run; RUN_LIMIT seconds per run (default none): a run past it is
 # stopped (SIGTERM; background jobs ignore SIGINT), its finished episodes kept in the JSON
 # (which is rewritten after every episode and then says "complete": false).
 set -u
@@ -20,14 +21,17 @@ declare -A names=([box]=omni_push_box [sphere]=omni_push_sphere [diff]=diff_driv
 mkdir -p "$out"
 # One short box episode first builds MuJoCo Warp's kernels (~2 min, cached for the machine's
 # life), so that the parallel runs do not all build the same ones at once.
-python -m mppi_gym.cli run mppi_gym/OmniPushBox-v0 --engine warp --samples 1024 --episodes 1 \
-  --env-kwarg max_episode_steps=2 > "$out/warmup.log" 2>&1 || tail -n 20 "$out/warmup.log"
+if [ "${WARMUP:-1}" != 0 ]; then
+  python -m mppi_gym.cli run mppi_gym/OmniPushBox-v0 --engine warp --samples 1024 --episodes 1 \
+    --env-kwarg max_episode_steps=2 > "$out/warmup.log" 2>&1 || tail -n 20 "$out/warmup.log"
+fi
 for run in $runs; do
   task=${run%_*}; start=${run#*_}
-  if [ "$task" = pick ]; then opts=(); name=${names[$task]}
-  else opts=(--env-kwarg "start='$start'"); name=${names[$task]}_$start; fi
+  if [ "$task" = pick ]; then opts=(); name=${names[$task]}; episodes=${PICK_EPISODES:-10}
+  else opts=(--env-kwarg "start='$start'"); name=${names[$task]}_$start
+       episodes=${EPISODES:-20}; fi
   timeout -k 5 "${RUN_LIMIT:-0}" python -m mppi_gym.cli run "mppi_gym/${ids[$task]}" --engine warp --samples 1024 \
-    --episodes "${EPISODES:-20}" --seed "${seeds[$task]}" "${opts[@]}" \
+    --episodes "$episodes" --seed "${seeds[$task]}" "${opts[@]}" \
     --json "$out/${name}_warp_k1024.json" > "$out/$run.log" 2>&1 &
 done
 wait
