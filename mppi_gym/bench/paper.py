@@ -205,7 +205,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(3, "Mobile manipulator (12 DOF, torque control): pick a cube, place it",
                "K = 750, 25 Hz, 10 runs", (
                    row("3_mobile_pick_place", 3, "pick and place",
-                       "mppi_gym/MobilePickPlace-v0", episodes=20, seed=1000,
+                       "mppi_gym/MobilePickPlace-v0", episodes=10, seed=1000,
                        paper={"time": _s(15.67, 7.21, "10 runs")},
                        time_metric="time_to_success",
                        engines={"mujoco": RowRun(episodes=10, seed=0, samples=128,
