@@ -35,7 +35,8 @@ class TaskEnv(MujocoEnv):
     """A task as a Gymnasium world.
 
     ``observation = [qpos, qvel, goal, scene]`` (a float64 Box), ``reward = -cost`` of the step
-    just taken (the planner's own cost, on the world's state), ``terminated`` when the task's
+    just taken (the planner's own cost, on the world's state; ``reward="shaped"`` selects the
+    task's reward for RL instead), ``terminated`` when the task's
     metrics say the goal is reached (``info["goal_reached"]``, else ``info["is_success"]``),
     ``info`` holds each cost term as ``cost_<name>``, ``is_success`` and the task's metrics.
     Time limits come from the registration (``max_episode_steps``). ``info["unstable"]`` is
@@ -49,6 +50,12 @@ class TaskEnv(MujocoEnv):
             at every reset (the world then differs from every planner variant); None: the
             task's default (``Task.randomize_world``).
         render_mode, width, height: as in Gymnasium's MuJoCo envs.
+        reward: ``"cost"`` (default): ``reward = -cost``, the planner's objective; ``"shaped"``
+            (tasks that define one, :attr:`Task.rewards`): the task's shaped reward for RL
+            (:meth:`Task.shaped_reward`, :mod:`mppi_gym.tasks.rewards`), its terms in ``info``
+            as ``reward_<name>``; ``is_success`` and the metrics are the same under both.
+        reward_weights: the shaped reward's weights (the task's
+            ``default_reward_weights`` type); None: the task's defaults.
         **task_kwargs: the task's options (e.g. ``goal_pose=2``, ``weights=...``).
 
     Register a task of your own with ``gymnasium.register("my/Task-v0",
@@ -62,6 +69,8 @@ class TaskEnv(MujocoEnv):
         task: Task | type[Task] | str,
         *,
         randomize_world: bool | None = None,
+        reward: str = "cost",
+        reward_weights: Any = None,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
@@ -74,7 +83,8 @@ class TaskEnv(MujocoEnv):
             self.task = task
         else:
             self.task = build_task(task, task_kwargs, context="; the world's: "
-                                   "randomize_world, render_mode, width, height")
+                                   "randomize_world, render_mode, width, height, reward, "
+                                   "reward_weights")
         for name, value in (("width", width), ("height", height)):
             if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be a positive int (pixels), got {value!r}")
@@ -86,6 +96,11 @@ class TaskEnv(MujocoEnv):
                             f"{randomize_world!r}")
         self.randomize_world = (self.task.randomize_world if randomize_world is None
                                 else randomize_world)
+        if not isinstance(reward, str):
+            raise TypeError(f"reward must be one of {self.task.rewards}, got {reward!r}")
+        self.reward = reward
+        self.reward_weights = self.task.reward_weights(reward, reward_weights)
+        self._shaping: Any = None  # the episode's shaped reward (reward="shaped")
         self.metadata = {**type(self).metadata,
                          "render_fps": round(1.0 / self.task.control_dt)}
         self._episode: Any = None
@@ -146,7 +161,14 @@ class TaskEnv(MujocoEnv):
         self._episode = episode
         self._steps = 0
         self._metrics = self.task.episode_metrics(self.model, self.data, episode)
+        self._start_shaping()
         return self._get_obs()
+
+    def _start_shaping(self) -> None:
+        """A fresh shaped reward for the current episode and state (reward="shaped")."""
+        if self.reward == "shaped":
+            self._shaping = self.task.shaped_reward(self.model, self.data, self._episode,
+                                                    self.reward_weights)
 
     def set_goal(self, goal: Any) -> np.ndarray:
         """Move the running episode's goal to ``goal`` (goal_dim,), e.g. from a viewer.
@@ -172,6 +194,7 @@ class TaskEnv(MujocoEnv):
         metrics = self.task.episode_metrics(self.model, self.data, episode)  # may refuse it
         self.task.show_goal(self.model, self.data, value)
         self._episode, self._metrics = episode, metrics
+        self._start_shaping()  # progress is measured toward the new goal from here
         return self._get_obs()
 
     def _get_obs(self) -> np.ndarray:
@@ -213,7 +236,12 @@ class TaskEnv(MujocoEnv):
             self.render()
         # Episodes end when the goal is reached, even when success is denied (e.g. a contact).
         terminated = bool(info.get("goal_reached", info["is_success"]))
-        return self._get_obs(), -cost, terminated, unstable, info
+        reward = -cost
+        if self._shaping is not None:
+            shaped = self._shaping.step(self.model, self.data, action, info)
+            info.update({f"reward_{name}": value for name, value in shaped.items()})
+            reward = float(sum(shaped.values()))
+        return self._get_obs(), reward, terminated, unstable, info
 
     def _instability_warnings(self) -> int:
         """How often MuJoCo has reset this world's simulation for a blown-up state."""

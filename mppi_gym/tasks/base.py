@@ -23,7 +23,7 @@ import os
 import warnings
 from collections.abc import Mapping
 from importlib import resources
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import jax
 import mujoco
@@ -32,6 +32,9 @@ import numpy as np
 from mppi_gym.engines.base import FieldEdits, SensorLayout, Trajectory
 from mppi_gym.randomization import Randomization
 from mppi_gym.settings import MPPIConfig, PlannerSettings
+
+if TYPE_CHECKING:
+    from mppi_gym.tasks.rewards import EpisodeReward
 
 __all__ = ["Episode", "EpisodeMetrics", "ObsParts", "Task", "asset_path"]
 
@@ -105,6 +108,9 @@ class Task(abc.ABC):
         randomize_world: whether the world draws its own parameters from the randomization
             ranges at every reset by default (``gym.make(id, randomize_world=...)`` overrides).
         camera: the world's default camera (Gymnasium's ``default_camera_config``).
+        default_reward_weights: the weights of the task's shaped reward for RL
+            (``gym.make(id, reward="shaped")``, :meth:`shaped_reward`); None where the task
+            offers only ``reward="cost"``.
 
     Args:
         weights, mppi, randomization, planner: instead of the defaults above.
@@ -120,6 +126,7 @@ class Task(abc.ABC):
     default_planner: ClassVar[PlannerSettings] = PlannerSettings()
     randomize_world: ClassVar[bool] = False
     camera: ClassVar[Mapping[str, Any]] = {}
+    default_reward_weights: ClassVar[Any] = None
 
     def __init__(
         self,
@@ -284,3 +291,39 @@ class Task(abc.ABC):
         raise NotImplementedError(
             f"{type(self).__name__} defines no episode_metrics(model, data, episode): a world "
             "(TaskEnv) needs success and metrics (see mppi_gym.tasks.ObstacleCourseMetrics)")
+
+    # ------------------------------------------------------------------ rewards for RL
+
+    @property
+    def rewards(self) -> tuple[str, ...]:
+        """The rewards a world of this task offers: ``"cost"`` (``-cost``) always, and
+        ``"shaped"`` where the task defines :meth:`shaped_reward`."""
+        return ("cost",) if self.default_reward_weights is None else ("cost", "shaped")
+
+    def reward_weights(self, reward: str, weights: Any = None) -> Any:
+        """The weights of the world's reward option ``reward`` (None for ``"cost"``):
+        ``weights`` or the task's :attr:`default_reward_weights`; a one-line error for a
+        reward the task does not offer or weights of another type."""
+        name = type(self).__name__
+        if reward not in self.rewards:
+            raise ValueError(f"{name} has no reward {reward!r}; its rewards: "
+                             f"{', '.join(map(repr, self.rewards))}")
+        if reward == "cost":
+            if weights is not None:
+                raise ValueError(f"reward_weights apply to reward='shaped', not to "
+                                 f"reward='cost' ({name})")
+            return None
+        default = self.default_reward_weights
+        if weights is None:
+            return default
+        if not isinstance(weights, type(default)):
+            raise TypeError(f"{name}: reward_weights must be {type(default).__qualname__}, "
+                            f"got {type(weights).__name__}")
+        return weights
+
+    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
+                      weights: Any) -> EpisodeReward:
+        """A fresh shaped reward of one episode (made when the world has reset to
+        ``episode``, with :meth:`reward_weights`); see :mod:`mppi_gym.tasks.rewards`."""
+        raise NotImplementedError(
+            f"{type(self).__name__} defines no shaped reward; use reward='cost'")

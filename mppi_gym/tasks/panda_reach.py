@@ -8,6 +8,13 @@ As for the point robot, the collision cost is the contact force on the obstacles
 Success: the end effector within 0.05 m of the goal without ever touching an obstacle.
 
 Observation (37,): qpos (7), qvel (7), goal (x, y, z), obstacles 5 x (x, y, z, radius).
+
+Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
+step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distance to the goal
+[m] (reaches are 0.25-0.8 m, so the progress of a whole reach is about the success bonus),
+``+10`` on success, ``-2`` on every step an obstacle touches the arm, ``-0.01 mean((qdot_cmd /
+qdot_max)^2)`` over the joint-velocity commands and ``-0.05`` per step; ``gamma`` = 0.99
+unless ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
+from mppi_gym.tasks.rewards import EpisodeReward, GoalRewardWeights, goal_reward
 
 NUM_OBSTACLES = 5
 OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
@@ -77,6 +85,8 @@ class PandaReachTask(Task):
         "distance": 2.2, "elevation": -25.0, "azimuth": 150.0,
         "lookat": np.array([0.4, 0.0, 0.4])}
     goal_radius = 0.05
+    default_reward_weights = GoalRewardWeights(progress=20.0, success=10.0, contact=2.0,
+                                               effort=0.01, time=0.05)
     # Velocity servos 3x stiffer than the model's default (which never saturates torque):
     # reaching has no contact to be compliant in, and a stiff servo follows the plan at once.
     servo_gains: tuple[float, ...] | None = (60.0, 60.0, 60.0, 60.0, 7.0, 7.0, 7.0)
@@ -218,3 +228,10 @@ class PandaReachTask(Task):
         return ObstacleCourseMetrics(data, episode.goal, self.goal_radius,
                                      position=lambda d: d.site_xpos[ee],
                                      clearance=clearance, contact_sensors=CONTACT_SENSORS)
+
+    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
+                      weights: GoalRewardWeights) -> EpisodeReward:
+        """The shaped reward of the module docstring: the end effector to the goal."""
+        ee = model.site(EE_SITE).id
+        return goal_reward(weights, data, lambda d: d.site_xpos[ee], episode.goal,
+                           self.ctrl_low, self.ctrl_high)

@@ -7,6 +7,13 @@ simulator's contact force on the obstacles (MuJoCo ``contact`` sensors), as in t
 Success: within 0.1 m of the goal without ever touching an obstacle.
 
 Observation (23,): qpos (x, y, yaw), qvel (3), goal (x, y), obstacles 5 x (x, y, radius).
+
+Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
+step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the goal [m],
+``+10`` on success, ``-2`` on every step touching an obstacle, ``-0.01 mean((a / 1.5)^2)``
+(which also keeps the yaw, which the task ignores, from spinning) and ``-0.05`` per step (the
+potential's discount alone would pay a robot for staying far away); ``gamma`` = 0.99 unless
+``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
+from mppi_gym.tasks.rewards import EpisodeReward, GoalRewardWeights, goal_reward
 
 NUM_OBSTACLES = 5
 OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
@@ -64,6 +72,8 @@ class PointNavTask(Task):
     camera: ClassVar[Mapping[str, Any]] = {"distance": 7.0, "elevation": -60.0,
                                            "lookat": np.array([0.0, 0.0, 0.0])}
     goal_radius = 0.1  # success distance [m]
+    default_reward_weights = GoalRewardWeights(progress=10.0, success=10.0, contact=2.0,
+                                               effort=0.01, time=0.05)
 
     def __init__(self, goal_distance: float = 3.5,
                  radius_range: tuple[float, float] = (0.2, 0.5),
@@ -137,3 +147,9 @@ class PointNavTask(Task):
         return ObstacleCourseMetrics(data, episode.goal, self.goal_radius,
                                      position=lambda d: d.qpos[:2], clearance=clearance,
                                      contact_sensors=CONTACT_SENSORS)
+
+    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
+                      weights: GoalRewardWeights) -> EpisodeReward:
+        """The shaped reward of the module docstring: the robot's xy to the goal."""
+        return goal_reward(weights, data, lambda d: d.qpos[:2], episode.goal,
+                           self.ctrl_low, self.ctrl_high)

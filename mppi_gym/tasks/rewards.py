@@ -1,0 +1,143 @@
+"""Shaped rewards for reinforcement learning (``gym.make(id, reward="shaped")``).
+
+The planner's cost (``reward="cost"``, the default: ``reward = -cost``) is what MPPI minimises,
+but an RL agent learns little from it (benchmarks/NOTES.md, "RL baseline"). A task that offers
+``reward="shaped"`` defines it here as a pure function of the world's metrics
+(:class:`~mppi_gym.tasks.base.EpisodeMetrics` ``info``) and the action, in terms of:
+
+    progress  w_progress (gamma phi(s') - phi(s)),  phi = -distance to the goal [m]
+              (potential-based: it keeps the optimal policy of the discounted task, Ng et al.
+              1999; phi of the terminal state is 0, and gamma must be the learner's discount)
+    success   w_success once, on the step the task's own success is reached
+    contact   -w_contact on every step with an obstacle contact
+    effort    -w_effort mean((a / a_max)^2) over the controls
+    time      -w_time on every step: the episode ends at the goal, so lingering costs
+
+Each task module says which distance and which weights it uses. Success is always the task's
+own metric (``info["is_success"]``), whatever the reward.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import mujoco
+import numpy as np
+
+__all__ = ["EpisodeReward", "GoalReward", "GoalRewardWeights", "goal_reward", "goal_reward_terms"]
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalRewardWeights:
+    """Weights of the shaped goal-reaching reward (see the module docstring).
+
+    Attributes:
+        progress: per metre of potential-based progress toward the goal.
+        success: once, on the step of success.
+        contact: per control step with any obstacle contact.
+        effort: per unit of mean((a / a_max)^2).
+        time: per control step.
+        gamma: the discount of the potential; set it to the RL algorithm's gamma.
+    """
+
+    progress: float = 10.0
+    success: float = 10.0
+    contact: float = 2.0
+    effort: float = 0.01
+    time: float = 0.0
+    gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not isinstance(value, int | float) or isinstance(value, bool) \
+                    or not math.isfinite(value) or value < 0:
+                raise ValueError(f"GoalRewardWeights.{field.name} must be a finite number "
+                                 f">= 0, got {value!r}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"GoalRewardWeights.gamma must be in (0, 1], got {self.gamma!r}")
+
+
+def goal_reward_terms(distance_before: float, distance_after: float, *, terminated: bool,
+                      success: bool, contact: bool, effort: float,
+                      weights: GoalRewardWeights) -> dict[str, float]:
+    """The shaped reward's terms of one step (their sum is the reward).
+
+    Args:
+        distance_before, distance_after: distance [m] of the tracked point to the goal before
+            and after the step.
+        terminated: the step ends the episode (the goal reached): phi(s') = 0 then.
+        success: the task's success was reached on this step.
+        contact: an obstacle was touched during this step.
+        effort: mean((a / a_max)^2) of the step's action.
+        weights: the terms' weights and the potential's discount.
+    """
+    w = weights
+    phi_before = -float(distance_before)
+    phi_after = 0.0 if terminated else -float(distance_after)
+    return {
+        "progress": w.progress * (w.gamma * phi_after - phi_before),
+        "success": w.success * float(bool(success)),
+        "contact": -w.contact * float(bool(contact)),
+        "effort": -w.effort * float(effort),
+        "time": -w.time,
+    }
+
+
+class EpisodeReward(abc.ABC):
+    """One episode's shaped reward: made at reset (:meth:`Task.shaped_reward`), then asked
+    after every control step, once the metrics have reported it."""
+
+    @abc.abstractmethod
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray,
+             info: Mapping[str, Any]) -> dict[str, float]:
+        """The reward's terms (name -> value; the reward is their sum) of the step just taken
+        with ``action`` (nu,), from the step's metrics ``info``."""
+
+
+class GoalReward(EpisodeReward):
+    """:func:`goal_reward_terms` over an episode of a goal-reaching task.
+
+    Reads the metrics' ``goal_distance`` [m], ``contact_count`` (steps with contact so far),
+    ``is_success`` and ``goal_reached`` (:class:`~mppi_gym.tasks.ObstacleCourseMetrics`).
+
+    Args:
+        weights: the reward's weights.
+        distance: the tracked point's distance [m] to the goal at the episode's start.
+        ctrl_scale: (nu,) the largest magnitude of each control (effort is relative to it).
+    """
+
+    def __init__(self, weights: GoalRewardWeights, distance: float,
+                 ctrl_scale: np.ndarray) -> None:
+        self.weights = weights
+        self.distance = float(distance)
+        scale = np.asarray(ctrl_scale, dtype=float)
+        self.ctrl_scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+        self.contact_count = 0
+
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray,
+             info: Mapping[str, Any]) -> dict[str, float]:
+        distance = float(info["goal_distance"])
+        count = int(info["contact_count"])
+        effort = float(np.mean((np.asarray(action, dtype=float) / self.ctrl_scale) ** 2))
+        terms = goal_reward_terms(
+            self.distance, distance, terminated=bool(info.get("goal_reached",
+                                                              info["is_success"])),
+            success=bool(info["is_success"]), contact=count > self.contact_count,
+            effort=effort, weights=self.weights)
+        self.distance, self.contact_count = distance, count
+        return terms
+
+
+def goal_reward(weights: GoalRewardWeights, data: mujoco.MjData,
+                position: Callable[[mujoco.MjData], np.ndarray], goal: np.ndarray,
+                ctrl_low: np.ndarray, ctrl_high: np.ndarray) -> GoalReward:
+    """A :class:`GoalReward` for an episode starting at ``data``, tracking ``position(data)``
+    to ``goal``, with effort relative to the control range."""
+    distance = float(np.linalg.norm(np.asarray(position(data), dtype=float) - goal))
+    scale = np.maximum(np.abs(ctrl_low), np.abs(ctrl_high))
+    return GoalReward(weights, distance, scale)
