@@ -3,7 +3,10 @@
     mppi                 MPPI on the world's task (the task's settings, with overrides)
     random               uniform actions from the action box, seeded
     sb3:PATH             a stable-baselines3 model saved with ``model.save`` (the algorithm is
-    sb3:ALGO:PATH        read from the file: PPO, A2C, SAC or TD3; or named)
+    sb3:ALGO:PATH        read from the file: PPO, A2C, SAC, TD3 or TQC; or named); the
+                         ``VecNormalize`` statistics beside it (``NAME.vecnormalize.pkl``) are
+                         applied to its observations, and a checkpoint that records its id
+                         (``baselines.save_checkpoint``) is refused for another id
     brax:PATH            a Brax PPO policy written by ``mppi_gym.agents.brax_ppo.save_policy``
 
 :func:`parse_agent_spec` checks the text and that a checkpoint exists; :func:`load_agent`
@@ -23,7 +26,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mppi_gym.agents.baselines import ALGORITHMS
+from mppi_gym.agents.baselines import ALGORITHMS, METADATA_KEY, stats_path
 
 __all__ = ["AGENT_KINDS", "AgentOptions", "AgentSpec", "LoadedAgent", "RandomPolicy",
            "load_agent", "parse_agent_spec", "parse_agent_specs", "sb3_algorithm"]
@@ -179,6 +182,8 @@ def _check_shapes(spec: AgentSpec, obs: tuple[int, ...] | None, act: tuple[int, 
 def sb3_algorithm(data: dict[str, Any]) -> str | None:
     """Which SB3 algorithm saved ``data`` (the zip's ``data`` record), by the fields only that
     algorithm saves; None if it cannot be told."""
+    if "top_quantiles_to_drop_per_net" in data:
+        return "TQC"
     if "policy_delay" in data:
         return "TD3"
     if "target_entropy" in data:
@@ -204,16 +209,29 @@ def _load_sb3(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
                          f"({type(err).__name__}: {err})") from None
     if not isinstance(data, dict) or "observation_space" not in data:
         raise ValueError(f"agent {spec.text!r}: {spec.path} holds no stable-baselines3 model")
+    trained = data.get(METADATA_KEY) or {}
+    trained_on = trained.get("env_id") if isinstance(trained, dict) else None
+    env_id = env.spec.id if env.spec is not None else None
+    if trained_on is not None and env_id is not None and trained_on != env_id:
+        raise ValueError(f"agent {spec.text!r} was trained on {trained_on}, not on {env_id}; "
+                         f"evaluate it on {trained_on}")
     _check_shapes(spec, data["observation_space"].shape, data["action_space"].shape, env)
     algo = spec.algo or sb3_algorithm(data)
     if algo is None:
         raise ValueError(f"agent {spec.text!r}: cannot tell which algorithm saved {spec.path}; "
                          f"name it, e.g. sb3:PPO:{spec.path}")
-    policy = SB3Policy.load(str(spec.path), algo=algo)
+    try:
+        policy = SB3Policy.load(str(spec.path), algo=algo)
+    except ValueError as err:  # statistics missing, or not the policy's
+        raise ValueError(f"agent {spec.text!r}: {err}") from None
+    stats = stats_path(spec.path)
     return LoadedAgent(spec, policy, {
         "algorithm": algo, "path": str(spec.path.resolve()), "sha256": _sha256(spec.path),
         "num_timesteps": int(getattr(policy.model, "num_timesteps", 0)),
-        "deterministic": policy.deterministic})
+        "deterministic": policy.deterministic, "trained_on": trained_on,
+        "trained_reward": trained.get("reward") if isinstance(trained, dict) else None,
+        "vecnormalize": ({"path": str(stats.resolve()), "sha256": _sha256(stats)}
+                         if policy.normalizer is not None else None)})
 
 
 def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
