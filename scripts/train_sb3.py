@@ -1,26 +1,48 @@
 #!/usr/bin/env python
-"""Train a stable-baselines3 baseline on a registered task, then evaluate it like MPPI.
+"""Train a stable-baselines3 baseline (SAC, TQC or PPO) on a registered task, then evaluate it
+like MPPI.
 
-    python scripts/train_sb3.py mppi_gym/PointNav-v0 --algo PPO --timesteps 200000 \\
-        --model runs/ppo_point_nav --json benchmarks/cpu/ppo_point_nav.json
+    python scripts/train_sb3.py mppi_gym/PointNav-v0 --algo SAC --reward shaped \\
+        --timesteps 100000 --out benchmarks/rl/sac_point_nav_shaped
 
-The evaluation is `mppi_gym.evaluation.run_episodes` with seeds 0..N-1, the loop that
-`mppi-gym run` uses for MPPI, so the two JSON reports compare line by line.
+Hyperparameters: an rl-zoo3 2.9.2 entry (``--entry``, default the algorithm's; see
+``mppi_gym.agents.sb3_training.ZOO_ENTRIES``), ``--hp KEY=VALUE`` over it. One CPU thread.
+OUT gets ``model.zip`` + ``model.vecnormalize.pkl`` (the checkpoint of the best learning-curve
+point, seeds 10 000+), ``last.zip`` (+ statistics), ``curve.png`` and ``report.json``: the
+training budget (steps, wall and CPU time, machine), the curve, and the evaluation of
+``model.zip`` on seeds 0..N-1 through the one loop (``mppi_gym.evaluation.run_episodes``),
+loaded as ``mppi-gym eval ID --agent sb3:OUT/model.zip`` loads it, so the report compares with
+MPPI's line by line. Returns are in the training reward; success is the task's own.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import shlex
 import sys
-import time
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.baselines import ALGORITHMS, SB3Policy, algorithm
+from mppi_gym.agents.loading import load_agent, parse_agent_spec
+from mppi_gym.agents.sb3_training import DEFAULT_ENTRIES, plot_curve, train
+from mppi_gym.bench.provenance import package_versions
 from mppi_gym.bench.report import write_report
-from mppi_gym.evaluation import results_record, run_episodes
+from mppi_gym.evaluation import results_record, run_episodes, summarize
+
+
+def hyperparameter(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` with VALUE a Python literal (``gamma=0.99``, ``net_arch=[256,256]``)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        return key, value  # a plain string, e.g. ent_coef=auto
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,34 +50,61 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("id")
-    p.add_argument("--algo", default="PPO", choices=ALGORITHMS)
-    p.add_argument("--timesteps", type=int, default=200_000)
-    p.add_argument("--seed", type=int, default=0, help="training seed; evaluation uses 0..N-1")
-    p.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
-    p.add_argument("--model", default=None, help="save the trained model here")
-    p.add_argument("--json", default=None, help="write the evaluation report here")
+    p.add_argument("--algo", default="SAC", choices=sorted(DEFAULT_ENTRIES))
+    p.add_argument("--reward", default="shaped", choices=("cost", "shaped"))
+    p.add_argument("--timesteps", type=int, default=100_000)
+    p.add_argument("--out", required=True, help="folder for checkpoints, curve and report")
+    p.add_argument("--entry", default=None, help="rl-zoo3 entry, e.g. HalfCheetah-v4")
+    p.add_argument("--hp", type=hyperparameter, action="append", default=[],
+                   metavar="KEY=VALUE", help="hyperparameter over the entry's (repeatable)")
+    p.add_argument("--policy-kwarg", type=hyperparameter, action="append", default=[],
+                   metavar="KEY=VALUE", help="policy_kwargs entry over the entry's")
+    p.add_argument("--shaping-gamma", type=float, default=None,
+                   help="the shaped reward's potential discount (default: the algorithm's)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (torch and layouts)")
+    p.add_argument("--eval-every", type=int, default=10_000, help="curve spacing [steps]")
+    p.add_argument("--eval-episodes", type=int, default=20, help="curve episodes per point")
+    p.add_argument("--episodes", type=int, default=100, help="final evaluation: seeds 0..N-1")
     args = p.parse_args(argv)
-    if args.timesteps < 1:
-        p.error(f"--timesteps must be >= 1, got {args.timesteps}")
+    if min(args.timesteps, args.eval_every, args.eval_episodes, args.episodes) < 1:
+        p.error("--timesteps, --eval-every, --eval-episodes and --episodes must be >= 1")
+    out = Path(args.out)
+    overrides = dict(args.hp)
+    if args.policy_kwarg:
+        from mppi_gym.agents.sb3_training import zoo_entry
 
-    env = gym.make(args.id)
-    model = algorithm(args.algo)("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
-    start = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps)
-    train_s = time.perf_counter() - start
+        base = dict(zoo_entry(args.algo, args.entry).kwargs.get("policy_kwargs", {}))
+        overrides["policy_kwargs"] = {**base, **dict(args.policy_kwarg)}
+
+    def show(point: Any) -> None:
+        print(f"{point.steps:>8} steps {point.wall_s:7.0f} s: success {point.success_rate:.0%}, "
+              f"return {point.mean_return:8.2f}, goal distance {point.mean_goal_distance:.3f}",
+              flush=True)
+
+    run = train(args.id, args.algo, args.reward, args.timesteps, out, seed=args.seed,
+                entry=args.entry, overrides=overrides, eval_every=args.eval_every,
+                eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
+                progress=show)
+    label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}"
+    plot_curve({label: run}, out / "curve.png", title=f"{args.id}: {label}")
+    env = gym.make(args.id, **run.env_kwargs)
+    agents = {name: load_agent(parse_agent_spec(f"sb3:{out / name}.zip"), env)
+              for name in ("model", "last")}
+    results = {name: run_episodes(env, agent.policy, args.episodes, seed=0)
+               for name, agent in agents.items()}
     env.close()
-    if args.model:
-        model.save(args.model)
-    policy = SB3Policy(model)
-    results = run_episodes(args.id, policy, args.episodes, seed=0)
-    record = results_record(args.id, results, policy=f"stable-baselines3 {args.algo}",
-                            timesteps=args.timesteps, train_seed=args.seed, train_s=train_s)
-    summary = record["summary"]
-    print(f"{args.id} {args.algo} after {args.timesteps} steps ({train_s:.0f} s): "
-          f"{summary['successes']}/{summary['episodes']} successes")
-    if args.json:
-        write_report(args.json, record,
-                     "python scripts/train_sb3.py " + " ".join(shlex.quote(a) for a in argv))
+    record = results_record(
+        args.id, results["model"], policy=f"stable-baselines3 {args.algo}",
+        agent=agents["model"].settings, reward=args.reward, training=run.record(),
+        last_checkpoint={"agent": agents["last"].settings,
+                         "summary": summarize(results["last"])},
+        rl_versions=package_versions(("stable-baselines3", "sb3-contrib", "torch")))
+    write_report(out / "report.json", record,
+                 "python scripts/train_sb3.py " + " ".join(shlex.quote(a) for a in argv))
+    for name, res in results.items():
+        print(f"{args.id} {args.algo} {name} ({run.timesteps} steps, {run.wall_s:.0f} s): "
+              f"{sum(r.is_success for r in res)}/{len(res)} successes on seeds "
+              f"0-{args.episodes - 1}")
     return 0
 
 

@@ -1,0 +1,287 @@
+"""Training stable-baselines3 baselines on a task's world, with rl-zoo3's published settings.
+
+:func:`train` builds the algorithm from one entry of rl-zoo3 2.9.2's hyperparameter files
+(:data:`ZOO_ENTRIES`; the entry is named in every report), behind ``VecNormalize`` where the
+entry normalises, on training episodes drawn from seeds 1 000 000 and up; every ``eval_every``
+steps it runs the deterministic policy through the one evaluation loop
+(:func:`mppi_gym.evaluation.run_episodes`) on the held-apart seeds 10 000, 10 001, ... (never
+the 0-99 of the reported evaluations), keeps the learning curve (success rate = the task's
+``is_success``, return in the training reward) and saves the best checkpoint
+(:func:`~mppi_gym.agents.baselines.save_checkpoint`: model zip and ``VecNormalize``
+statistics, loadable by ``mppi-gym eval --agent sb3:PATH``).
+
+With ``reward="shaped"`` the potential's discount is set to the algorithm's ``gamma``, so that
+the shaping keeps the optimal policy (:mod:`mppi_gym.tasks.rewards`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from mppi_gym.agents.baselines import SB3Policy, _sb3, algorithm, save_checkpoint
+from mppi_gym.evaluation import run_episodes
+
+__all__ = ["EVAL_SEED", "TRAIN_SEED", "ZOO_ENTRIES", "CurvePoint", "TrainRun", "ZooEntry",
+           "plot_curve", "train", "zoo_entry"]
+
+EVAL_SEED = 10_000  # the learning curve's episodes: seeds 10 000, 10 001, ...
+TRAIN_SEED = 1_000_000  # training episodes come from seed TRAIN_SEED + the run's seed on
+
+
+@dataclasses.dataclass(frozen=True)
+class ZooEntry:
+    """One entry of rl-zoo3's hyperparameter files, as this package uses it.
+
+    Attributes:
+        algo: the algorithm (:data:`~mppi_gym.agents.baselines.ALGORITHMS`).
+        source: the file and entry in rl-zoo3 2.9.2, and what was left out of it.
+        kwargs: the algorithm's constructor arguments (``policy_kwargs`` included).
+        norm_obs, norm_reward: ``VecNormalize`` of observations / rewards (rl-zoo3's
+            ``normalize``; observations are always normalised here).
+    """
+
+    algo: str
+    source: str
+    kwargs: Mapping[str, Any]
+    norm_obs: bool = True
+    norm_reward: bool = False
+
+
+_HER = ("; HerReplayBuffer and MultiInputPolicy left out (the observation is a flat Box, not a "
+        "GoalEnv dict)")
+ZOO_ENTRIES: dict[str, ZooEntry] = {
+    # Reaching a goal with a small MLP: the zoo's FetchReach / PandaReach (panda-gym) settings.
+    "SAC:FetchReach-v1": ZooEntry(
+        "SAC", "rl-zoo3 2.9.2 hyperparams/sac.yml FetchReach-v1" + _HER,
+        {"buffer_size": 1_000_000, "ent_coef": "auto", "batch_size": 256, "gamma": 0.95,
+         "learning_rate": 1e-3, "learning_starts": 1000,
+         "policy_kwargs": {"net_arch": [64, 64]}}, True, True),
+    "TQC:PandaReach-v1": ZooEntry(
+        "TQC", "rl-zoo3 2.9.2 hyperparams/tqc.yml PandaReach-v1" + _HER,
+        {"buffer_size": 1_000_000, "ent_coef": "auto", "batch_size": 256, "gamma": 0.95,
+         "learning_rate": 1e-3, "learning_starts": 1000,
+         "policy_kwargs": {"net_arch": [64, 64], "n_critics": 1}}, True, True),
+    # The zoo's MuJoCo locomotion defaults: SB3's defaults plus these.
+    "SAC:HalfCheetah-v4": ZooEntry(
+        "SAC", "rl-zoo3 2.9.2 hyperparams/sac.yml HalfCheetah-v4 (&mujoco-defaults); "
+        "observations normalised (the entry does not normalise)", {"learning_starts": 10_000}),
+    "TQC:HalfCheetah-v4": ZooEntry(
+        "TQC", "rl-zoo3 2.9.2 hyperparams/tqc.yml HalfCheetah-v4 (&mujoco-defaults); "
+        "observations normalised (the entry does not normalise)", {"learning_starts": 10_000}),
+    "PPO:Ant-v4": ZooEntry(
+        "PPO", "rl-zoo3 2.9.2 hyperparams/ppo.yml Ant-v4 (&mujoco-defaults: normalize true, "
+        "SB3's defaults)", {}, True, True),
+}
+DEFAULT_ENTRIES = {"SAC": "SAC:FetchReach-v1", "TQC": "TQC:PandaReach-v1", "PPO": "PPO:Ant-v4"}
+
+
+def zoo_entry(algo: str, name: str | None = None) -> ZooEntry:
+    """The entry ``name`` (``"ALGO:ENV"`` or ``"ENV"``) of :data:`ZOO_ENTRIES` for ``algo``, or
+    the algorithm's default entry; a ValueError naming the entries there are."""
+    if name is None:
+        if algo not in DEFAULT_ENTRIES:
+            raise ValueError(f"no rl-zoo3 entry for {algo}; entries: {', '.join(ZOO_ENTRIES)}")
+        return ZOO_ENTRIES[DEFAULT_ENTRIES[algo]]
+    key = name if ":" in name else f"{algo}:{name}"
+    if key not in ZOO_ENTRIES or ZOO_ENTRIES[key].algo != algo:
+        raise ValueError(f"no rl-zoo3 entry {name!r} for {algo}; entries: "
+                         f"{', '.join(k for k in ZOO_ENTRIES if k.startswith(algo + ':'))}")
+    return ZOO_ENTRIES[key]
+
+
+@dataclasses.dataclass(frozen=True)
+class CurvePoint:
+    """One evaluation of the learning curve (seeds EVAL_SEED, ... of the training reward)."""
+
+    steps: int
+    success_rate: float
+    mean_return: float
+    std_return: float
+    mean_goal_distance: float
+    wall_s: float
+
+
+@dataclasses.dataclass
+class TrainRun:
+    """What a training run did: settings, budget, learning curve and checkpoints.
+
+    ``wall_s`` and ``cpu_s`` (this process's CPU time) cover training and the learning curve's
+    evaluations; ``eval_wall_s`` is the evaluations' part.
+    """
+
+    env_id: str
+    algo: str
+    entry: str
+    hyperparameters: dict[str, Any]
+    reward: str
+    env_kwargs: dict[str, Any]  # the world's reward options (``gym.make(env_id, **...)``)
+    timesteps: int
+    seed: int
+    max_episode_steps: int | None
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    eval_wall_s: float = 0.0
+    curve: list[CurvePoint] = dataclasses.field(default_factory=list)
+    best_steps: int | None = None
+    best_path: str | None = None
+    last_path: str | None = None
+
+    def record(self) -> dict[str, Any]:
+        """The run as JSON-able data."""
+        out = dataclasses.asdict(self)
+        out["train_steps_per_s"] = (self.timesteps / (self.wall_s - self.eval_wall_s)
+                                    if self.wall_s > self.eval_wall_s else math.nan)
+        return out
+
+
+class _Curve:
+    """SB3 callback: the learning curve on held-apart seeds, and the best checkpoint."""
+
+    def __init__(self, run: TrainRun, env: gym.Env, every: int, episodes: int,
+                 save: Callable[[str], str], start: float,
+                 progress: Callable[[CurvePoint], None] | None) -> None:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        curve = self
+
+        class Callback(BaseCallback):
+            def _on_step(self) -> bool:
+                if self.num_timesteps >= curve.next_at:
+                    curve.evaluate(self.model)
+                    curve.next_at += every
+                return True
+
+        self.callback = Callback()
+        self.run, self.env, self.episodes, self.save = run, env, episodes, save
+        self.start, self.progress, self.next_at = start, progress, every
+        self.best: tuple[float, float] = (-math.inf, -math.inf)
+
+    def evaluate(self, model: Any) -> None:
+        began = time.perf_counter()
+        policy = SB3Policy(model, normalizer=model.get_vec_normalize_env())
+        results = run_episodes(self.env, policy, self.episodes, seed=EVAL_SEED)
+        returns = np.array([r.episode_return for r in results])
+        point = CurvePoint(
+            steps=int(model.num_timesteps),
+            success_rate=float(np.mean([r.is_success for r in results])),
+            mean_return=float(returns.mean()), std_return=float(returns.std()),
+            mean_goal_distance=float(np.mean([r.metrics.get("goal_distance", math.nan)
+                                              for r in results])),
+            wall_s=time.perf_counter() - self.start)
+        self.run.curve.append(point)
+        if (point.success_rate, point.mean_return) > self.best:
+            self.best = (point.success_rate, point.mean_return)
+            self.run.best_steps, self.run.best_path = point.steps, self.save("model")
+        self.run.eval_wall_s += time.perf_counter() - began
+        if self.progress is not None:
+            self.progress(point)
+
+
+def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.PathLike[str],
+          *, seed: int = 0, entry: str | None = None, overrides: Mapping[str, Any] | None = None,
+          eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
+          progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
+    """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
+    steps on one CPU thread; checkpoints and the curve go to ``out``.
+
+    Writes ``out/model.zip`` (+ ``model.vecnormalize.pkl``): the checkpoint of the best
+    learning-curve point (success rate, then return, on seeds EVAL_SEED, ...), and
+    ``out/last.zip`` (+ statistics): the weights at the end.
+
+    Args:
+        entry: the rl-zoo3 entry (:func:`zoo_entry`); None: the algorithm's default.
+        overrides: constructor arguments over the entry's (reported as such).
+        eval_every, eval_episodes: the learning curve's spacing [steps] and episodes.
+        shaping_gamma: the shaped reward's potential discount; None: the algorithm's gamma
+            (the shaping then keeps the optimal policy); another value adds a term in the
+            distance (1: ``-(1 - gamma) w_progress distance`` per step).
+        progress: called with every new curve point.
+    """
+    import torch
+
+    if timesteps < 1 or eval_every < 1 or eval_episodes < 1:
+        raise ValueError(f"timesteps, eval_every and eval_episodes must be >= 1, got "
+                         f"{timesteps}, {eval_every}, {eval_episodes}")
+    torch.set_num_threads(1)
+    zoo = zoo_entry(algo, entry)
+    hyper = {**zoo.kwargs, **(overrides or {})}
+    probe = gym.make(env_id, reward=reward)
+    weights = probe.unwrapped.reward_weights  # type: ignore[attr-defined]
+    max_steps = probe.spec.max_episode_steps if probe.spec is not None else None
+    probe.close()
+    gamma = float(hyper.get("gamma", 0.99))  # SB3's default discount
+    env_kwargs: dict[str, Any] = {"reward": reward}
+    if weights is not None:
+        weights = dataclasses.replace(weights, gamma=gamma if shaping_gamma is None
+                                      else shaping_gamma)
+        env_kwargs["reward_weights"] = weights
+    _sb3()  # the rl extra's ImportError first
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+
+    venv: VecEnv = DummyVecEnv([lambda: Monitor(gym.make(env_id, **env_kwargs))])
+    normalizer = None
+    if zoo.norm_obs or zoo.norm_reward:
+        venv = normalizer = VecNormalize(venv, norm_obs=zoo.norm_obs,
+                                         norm_reward=zoo.norm_reward, gamma=gamma)
+    model = algorithm(algo)("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hyper)
+    venv.seed(TRAIN_SEED + seed)  # training layouts apart from every evaluation's seeds
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    run = TrainRun(env_id, algo, next(k for k, v in ZOO_ENTRIES.items() if v is zoo),
+                   {"source": zoo.source, **hyper, "norm_obs": zoo.norm_obs,
+                    "norm_reward": zoo.norm_reward}, reward, env_kwargs, timesteps, seed,
+                   max_steps)
+
+    def save(name: str) -> str:
+        return str(save_checkpoint(model, folder / name, env_id=env_id, reward=reward,
+                                   normalizer=normalizer))
+
+    eval_env = gym.make(env_id, **env_kwargs)
+    start, cpu = time.perf_counter(), time.process_time()
+    curve = _Curve(run, eval_env, eval_every, eval_episodes, save, start, progress)
+    try:
+        model.learn(total_timesteps=timesteps, callback=curve.callback)
+        if not run.curve or run.curve[-1].steps != model.num_timesteps:
+            curve.evaluate(model)
+    finally:
+        run.wall_s, run.cpu_s = time.perf_counter() - start, time.process_time() - cpu
+        eval_env.close()
+        venv.close()
+    run.last_path = save("last")
+    return run
+
+
+def plot_curve(runs: Mapping[str, TrainRun], path: str | os.PathLike[str],
+               title: str = "") -> None:
+    """Success rate and return against training steps of each run (label -> run), as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for label, run in runs.items():
+        steps = [p.steps for p in run.curve]
+        ax_s.plot(steps, [100 * p.success_rate for p in run.curve], marker=".", label=label)
+        ax_r.plot(steps, [p.mean_return for p in run.curve], marker=".", label=label)
+    ax_s.set(xlabel="training steps", ylabel=f"success [%] (seeds {EVAL_SEED}+)", ylim=(-3, 103))
+    ax_r.set(xlabel="training steps", ylabel="return (training reward)")
+    for ax in (ax_s, ax_r):
+        ax.grid(alpha=0.3)
+    ax_s.legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

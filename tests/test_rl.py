@@ -1,0 +1,275 @@
+"""RL baselines that learn (issue 14): the shaped reward option, SAC / TQC / PPO training behind
+VecNormalize, checkpoints that carry their id and statistics, all through the one loop."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("sb3_contrib")
+
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from mppi_gym.agents.baselines import (
+    SB3Policy,
+    algorithm,
+    save_checkpoint,
+    stats_path,
+)
+from mppi_gym.agents.loading import load_agent, parse_agent_spec
+from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
+from mppi_gym.envs import TASKS
+from mppi_gym.evaluation import run_episode
+from mppi_gym.tasks.panda_reach import EE_SITE
+from mppi_gym.tasks.rewards import GoalRewardWeights, goal_reward_terms
+
+NAV = "mppi_gym/PointNav-v0"
+REACH = "mppi_gym/PandaReach-v0"
+SHAPED = [NAV, REACH]
+CASES = [(s.id, "cost") for s in TASKS] + [(i, "shaped") for i in SHAPED]
+
+
+@pytest.mark.parametrize(("env_id", "reward"), CASES)
+def test_sb3_check_env_passes(env_id, reward):
+    env = gym.make(env_id, reward=reward)
+    assert env.unwrapped.task.rewards == (("cost", "shaped") if env_id in SHAPED else ("cost",))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "We recommend you to use a symmetric")  # SAC rescales
+        check_env(env, warn=True)
+    env.close()
+
+
+def test_reward_option_is_checked():
+    with pytest.raises(ValueError, match="PointNavTask has no reward 'dense'; its rewards: "
+                                         "'cost', 'shaped'"):
+        gym.make(NAV, reward="dense")
+    with pytest.raises(ValueError, match="PandaPushTask has no reward 'shaped'"):
+        gym.make("mppi_gym/PandaPush-v0", reward="shaped")
+    with pytest.raises(ValueError, match="reward_weights apply to reward='shaped'"):
+        gym.make(NAV, reward_weights=GoalRewardWeights())
+    with pytest.raises(TypeError, match="reward_weights must be GoalRewardWeights, got dict"):
+        gym.make(NAV, reward="shaped", reward_weights={"progress": 1.0})
+    with pytest.raises(ValueError, match=r"gamma must be in \(0, 1\], got 0"):
+        GoalRewardWeights(gamma=0)
+    with pytest.raises(ValueError, match="contact must be a finite number >= 0"):
+        GoalRewardWeights(contact=-1.0)
+
+
+def test_goal_reward_terms():
+    w = GoalRewardWeights(progress=10.0, success=5.0, contact=2.0, effort=0.5, time=0.1,
+                          gamma=0.9)
+    toward = goal_reward_terms(1.0, 0.8, terminated=False, success=False, contact=False,
+                               effort=0.25, weights=w)
+    assert toward == pytest.approx({"progress": 10 * (0.9 * -0.8 + 1.0), "success": 0.0,
+                                    "contact": 0.0, "effort": -0.125, "time": -0.1})
+    away = goal_reward_terms(1.0, 1.2, terminated=False, success=False, contact=True,
+                             effort=0.0, weights=w)
+    assert away["progress"] < 0 and away["contact"] == -2.0
+    # The terminal state's potential is 0: the last step earns the whole remaining distance.
+    done = goal_reward_terms(0.12, 0.05, terminated=True, success=True, contact=False,
+                             effort=0.0, weights=w)
+    assert done == pytest.approx({"progress": 1.2, "success": 5.0, "contact": 0.0,
+                                  "effort": 0.0, "time": -0.1})
+    # Goal reached after a contact: terminal, but no bonus.
+    denied = goal_reward_terms(0.12, 0.05, terminated=True, success=False, contact=False,
+                               effort=0.0, weights=w)
+    assert denied["success"] == 0.0
+
+
+def _restart_at(env, qpos, goal):
+    """Put the world at ``qpos`` (at rest) and restart metrics and reward from there."""
+    world = env.unwrapped
+    world.set_state(np.asarray(qpos, dtype=float), np.zeros(world.model.nv))
+    return world.set_goal(goal)
+
+
+def _shaped(info):
+    return {k[len("reward_"):]: v for k, v in info.items() if k.startswith("reward_")}
+
+
+def test_point_nav_shaped_reward_from_hand_set_states():
+    env = gym.make(NAV, reward="shaped")
+    world = env.unwrapped
+    w = world.reward_weights
+    assert w == world.task.default_reward_weights and w.gamma == 0.99
+    obs, _ = env.reset(seed=0)
+    goal = obs[6:8]
+    unit = goal / np.linalg.norm(goal)
+    # Half-way, at rest, no obstacle near the line for seed 0's first steps: drive toward it.
+    start = goal - 1.0 * unit + np.array([-unit[1], unit[0]]) * 1.5
+    _restart_at(env, [*start, 0.0], goal)
+    direction = (goal - start) / np.linalg.norm(goal - start)
+    _, reward, terminated, _, info = env.step(np.array([*(1.5 * direction), 0.0]))
+    d0, d1 = np.linalg.norm(goal - start), info["goal_distance"]
+    terms = _shaped(info)
+    assert d1 < d0 and not terminated
+    assert terms["progress"] == pytest.approx(w.progress * (d0 - w.gamma * d1)) and \
+        terms["progress"] > 0
+    assert terms["success"] == 0 and terms["contact"] == 0 and terms["time"] == -w.time
+    assert terms["effort"] == pytest.approx(-w.effort * np.mean((np.r_[1.5 * direction, 0] / 1.5)
+                                                                ** 2))
+    assert reward == pytest.approx(sum(terms.values()))
+    assert info["cost_goal"] > 0  # the planner's terms are still reported
+    # Driving away: negative progress.
+    _, _, _, _, info = env.step(np.array([*(-1.5 * direction), 0.0]))
+    assert _shaped(info)["progress"] < 0
+    # 0.12 m short of the goal, stepping in: success, the bonus, phi(goal) = 0.
+    _restart_at(env, [*(goal - 0.12 * unit), 0.0], goal)
+    _, _, terminated, _, info = env.step(np.array([*(1.5 * unit), 0.0]))
+    terms = _shaped(info)
+    assert terminated and info["is_success"]
+    assert terms["success"] == w.success and terms["progress"] == pytest.approx(w.progress * 0.12)
+    # Against an obstacle: the contact penalty on that step.
+    x, y, r = obs[8:11]
+    centre = np.array([x, y])
+    side = -centre / np.linalg.norm(centre)  # the obstacle's side facing the start
+    _restart_at(env, [*(centre + side * (r + 0.15 - 0.01)), 0.0], goal)
+    _, _, _, _, info = env.step(np.array([*(-side), 0.0]))
+    assert info["contact_count"] == 1 and _shaped(info)["contact"] == -w.contact
+    env.close()
+
+
+def test_panda_reach_shaped_reward_from_hand_set_states():
+    env = gym.make(REACH, reward="shaped")
+    world = env.unwrapped
+    w = world.reward_weights
+    env.reset(seed=1)
+    model, data = world.model, world.data
+    ee = model.site(EE_SITE).id
+    jac = np.zeros((3, model.nv))
+    for sign in (1.0, -1.0):
+        # The goal 0.1 m away along y, the flange commanded at 0.3 m/s toward it or away.
+        world.set_state(data.qpos.copy(), np.zeros(7))  # at rest; site poses of this qpos
+        here = data.site_xpos[ee].copy()
+        world.set_goal(here + np.array([0.0, 0.1, 0.0]))
+        mujoco.mj_jacSite(model, data, jac, None, ee)
+        qdot = np.linalg.pinv(jac[:, :7]) @ np.array([0.0, sign * 0.3, 0.0])
+        _, _, _, _, info = env.step(np.clip(qdot, -2.0, 2.0))
+        progress = _shaped(info)["progress"]
+        assert (progress > 0) if sign > 0 else (progress < 0)
+        assert progress == pytest.approx(w.progress * (0.1 - w.gamma * info["goal_distance"]))
+    # The goal 3 cm from the flange: reached on the first step, the bonus.
+    world.set_state(data.qpos.copy(), np.zeros(7))
+    world.set_goal(data.site_xpos[ee] + np.array([0.03, 0.0, 0.0]))
+    _, _, terminated, _, info = env.step(np.zeros(7))
+    assert terminated and info["is_success"] and _shaped(info)["success"] == w.success
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """Each algorithm trained a few hundred steps through :func:`train` (tiny buffers)."""
+    runs = {}
+    small = {"learning_starts": 100, "buffer_size": 2000, "batch_size": 64}
+    for algo, over in (("SAC", small), ("TQC", small),
+                       ("PPO", {"n_steps": 128, "batch_size": 64, "n_epochs": 2})):
+        out = tmp_path_factory.mktemp(algo.lower())
+        runs[algo] = train(NAV, algo, "shaped", 256, out, overrides=over, eval_every=128,
+                           eval_episodes=1)
+    return runs
+
+
+@pytest.mark.parametrize("algo", ["SAC", "TQC", "PPO"])
+def test_training_writes_a_checkpoint_the_eval_loop_runs(trained, algo, tmp_path):
+    run = trained[algo]
+    assert run.algo == algo and run.entry == next(k for k, v in ZOO_ENTRIES.items()
+                                                  if v is zoo_entry(algo))
+    assert [p.steps for p in run.curve] == [128, 256]
+    assert run.best_steps in (128, 256) and run.max_episode_steps == 250
+    assert run.env_kwargs["reward_weights"].gamma == run.hyperparameters.get("gamma", 0.99)
+    record = run.record()
+    json.dumps(record)  # JSON-able as it is
+    assert record["wall_s"] >= record["eval_wall_s"] > 0 and record["cpu_s"] > 0
+    env = gym.make(NAV, max_episode_steps=15)
+    loaded = load_agent(parse_agent_spec(f"sb3:{run.best_path}"), env)
+    assert loaded.settings["algorithm"] == algo and loaded.settings["trained_on"] == NAV
+    assert loaded.settings["trained_reward"] == "shaped" and loaded.settings["vecnormalize"]
+    result = run_episode(env, loaded.policy, seed=0)
+    assert result.steps == 15 and "contact_count" in result.metrics
+    env.close()
+
+
+def test_statistics_are_applied_on_load(trained):
+    """The loaded policy acts as the in-training one did behind its VecNormalize."""
+    run = trained["SAC"]
+    model = algorithm("SAC").load(run.last_path, device="cpu")
+    normalizer = SB3Policy.load(run.last_path, "SAC").normalizer
+    assert normalizer is not None and normalizer.obs_rms.count > 100
+    env = gym.make(NAV)
+    loaded = load_agent(parse_agent_spec(f"sb3:{run.last_path}"), env).policy
+    raw_differs = False
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        expected, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
+        np.testing.assert_allclose(loaded.act(obs), expected, rtol=1e-6, atol=1e-7)
+        raw, _ = model.predict(obs, deterministic=True)
+        raw_differs |= not np.allclose(raw, expected)
+    assert raw_differs  # the statistics matter to these actions
+    env.close()
+
+
+def test_wrong_checkpoints_are_refused(trained, tmp_path):
+    run = trained["PPO"]
+    model = algorithm("PPO").load(run.last_path, device="cpu")
+    reach = gym.make(REACH)
+    with pytest.raises(ValueError, match=f"was trained on {NAV}, not on {REACH}"):
+        load_agent(parse_agent_spec(f"sb3:{run.last_path}"), reach)
+    # A plain SB3 zip (no recorded id) of another observation size.
+    plain = tmp_path / "plain.zip"
+    algorithm("PPO")("MlpPolicy", gym.make(NAV), n_steps=64, device="cpu").save(plain)
+    with pytest.raises(ValueError, match=r"is not a policy for mppi_gym/PandaReach-v0: it takes "
+                                         r"observations \(23,\)"):
+        load_agent(parse_agent_spec(f"sb3:{plain}"), reach)
+    reach.close()
+    nav = gym.make(NAV)
+    # Statistics named in the checkpoint but missing.
+    lost = tmp_path / "lost.zip"
+    save_checkpoint(model, lost, env_id=NAV, reward="shaped",
+                    normalizer=VecNormalize(DummyVecEnv([lambda: gym.make(NAV)])))
+    stats_path(lost).unlink()
+    with pytest.raises(ValueError, match=r"trained on normalised observations, but its "
+                                         r"statistics .*lost\.vecnormalize\.pkl are missing"):
+        load_agent(parse_agent_spec(f"sb3:{lost}"), nav)
+    # Statistics of another observation size (PandaReach's).
+    VecNormalize(DummyVecEnv([lambda: gym.make(REACH)])).save(str(stats_path(lost)))
+    with pytest.raises(ValueError, match=r"statistics are for observations \(37,\), the policy "
+                                         r"takes \(23,\)"):
+        load_agent(parse_agent_spec(f"sb3:{lost}"), nav)
+    nav.close()
+
+
+def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "train_sb3.py"
+    spec = importlib.util.spec_from_file_location("train_sb3", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "run"
+    assert script.main([REACH, "--algo", "SAC", "--reward", "shaped", "--timesteps", "150",
+                        "--hp", "learning_starts=50", "--hp", "batch_size=32",
+                        "--eval-every", "100", "--eval-episodes", "1", "--episodes", "2",
+                        "--out", str(out)]) == 0
+    for name in ("model.zip", "model.vecnormalize.pkl", "last.zip", "last.vecnormalize.pkl",
+                 "curve.png"):
+        assert (out / name).is_file(), name
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["env_id"] == REACH and doc["reward"] == "shaped" and "--timesteps 150" in \
+        doc["command"]
+    assert doc["machine"]["cpu"] and doc["rl_versions"]["stable-baselines3"]
+    training = doc["training"]
+    assert training["timesteps"] == 150 and training["hyperparameters"]["batch_size"] == 32
+    assert training["hyperparameters"]["gamma"] == 0.95  # the FetchReach-v1 entry's
+    assert training["env_kwargs"]["reward_weights"]["gamma"] == 0.95
+    assert [p["steps"] for p in training["curve"]] == [100, 150]
+    assert [e["seed"] for e in doc["episodes"]] == [0, 1] and doc["summary"]["episodes"] == 2
+    assert doc["agent"]["vecnormalize"]["path"].endswith("model.vecnormalize.pkl")
+    assert doc["last_checkpoint"]["summary"]["episodes"] == 2
