@@ -40,6 +40,8 @@ def main() -> int:
     parser.add_argument("--engine", default="mujoco")
     parser.add_argument("--steps", type=int, default=300, help="observations per block")
     parser.add_argument("--blocks", type=int, default=2, help="direct/bridge block pairs")
+    parser.add_argument("--nthread", type=int, default=None,
+                        help="the mujoco engine's threads (default: one per CPU core)")
     parser.add_argument("--json", required=True)
     args = parser.parse_args()
 
@@ -48,12 +50,17 @@ def main() -> int:
         address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
     serve = [sys.executable, "-m", "mppi_gym.cli", "serve", args.id, "--engine", args.engine,
              "--bind", address] + (["--samples", str(args.samples)] if args.samples else [])
+    if args.nthread:
+        serve += ["--engine-option", f"nthread={args.nthread}"]
     server = subprocess.Popen(serve)
     env = gym.make(args.id)
     task = env.unwrapped.task
     config = task.mppi if args.samples is None else dataclasses.replace(
         task.mppi, num_samples=args.samples)
-    agent = MPPIAgent(task, config, engine=args.engine)
+    settings = task.planner.engine(args.engine)
+    if args.nthread:
+        settings = dataclasses.replace(settings, nthread=args.nthread)
+    agent = MPPIAgent(task, config, engine=args.engine, settings=settings)
 
     # the observations (and where episodes start) from the direct agent's own episodes
     observations, starts, seed = [], [], 0
