@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The issue-12 mobile runs on a GPU: every task and start pose, MuJoCo Warp, K = 1024,
-# 20 seeds from 1000 (seeds no tuning run has used); the box from 2000, since its failed
-# episodes of 1000-1019 were traced to change its cost. Runs go in parallel (one process each):
+# 20 seeds from 1000 (seeds no tuning run has used); the box and the diff drive from 2000,
+# since their failed episodes of 1000-1019 were traced to change their costs. Runs go in parallel (one process each):
 # success and time to success are in simulated seconds and do not depend on it, act times do.
 # Usage: scripts/mobile_device.sh OUT_DIR [RUN ...]
 #   RUN: box_A box_B sphere_A sphere_B diff_A diff_B (the default: all six) or pick
@@ -15,7 +15,7 @@ out=${1:?usage: scripts/mobile_device.sh OUT_DIR [RUN ...]}; shift
 runs=${*:-box_A box_B sphere_A sphere_B diff_A diff_B}
 declare -A ids=([box]=OmniPushBox-v0 [sphere]=OmniPushSphere-v0 [diff]=DiffDrivePushBox-v0
                [pick]=MobilePickPlace-v0)
-declare -A seeds=([box]=2000 [sphere]=1000 [diff]=1000 [pick]=1000)
+declare -A seeds=([box]=2000 [sphere]=1000 [diff]=2000 [pick]=1000)
 declare -A names=([box]=omni_push_box [sphere]=omni_push_sphere [diff]=diff_drive_push_box
                  [pick]=mobile_pick_place)
 mkdir -p "$out"

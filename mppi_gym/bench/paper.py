@@ -241,9 +241,10 @@ EXPERIMENTS: tuple[Experiment, ...] = (
                        {"A": _s(8.76, 0.38, "5 runs"), "B": _s(7.45, 0.59, "5 runs")})),
     Experiment(8, "Differential-drive robot pushes a box",
                "K = 400, T = 12; mass/friction ±30 %, size sigma 5 mm",
-               _mobile(8, "diff_drive_push_box", "mppi_gym/DiffDrivePushBox-v0", 1000,
+               _mobile(8, "diff_drive_push_box", "mppi_gym/DiffDrivePushBox-v0", 2000,
                        {"A": _s(18.31, note="one time for the experiment"),
-                        "B": _s(18.31, note="one time for the experiment")})),
+                        "B": _s(18.31, note="one time for the experiment")},
+                       note="seeds 2000-2019: 1000-1013 were traced while tuning the cost")),
 )
 
 
