@@ -28,6 +28,7 @@ import gymnasium as gym
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.loading import load_agent, parse_agent_spec
+from mppi_gym.agents.sb3_features import FEATURE_MAPS
 from mppi_gym.agents.sb3_training import DEFAULT_ENTRIES, plot_curve, train
 from mppi_gym.bench.provenance import package_versions
 from mppi_gym.bench.report import write_report
@@ -61,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
                    metavar="KEY=VALUE", help="policy_kwargs entry over the entry's")
     p.add_argument("--shaping-gamma", type=float, default=None,
                    help="the shaped reward's potential discount (default: the algorithm's)")
+    p.add_argument("--features", default=None, choices=sorted(FEATURE_MAPS),
+                   help="the policy sees the observation through this feature map")
     p.add_argument("--seed", type=int, default=0, help="training seed (torch and layouts)")
     p.add_argument("--eval-every", type=int, default=10_000, help="curve spacing [steps]")
     p.add_argument("--eval-episodes", type=int, default=20, help="curve episodes per point")
@@ -84,8 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     run = train(args.id, args.algo, args.reward, args.timesteps, out, seed=args.seed,
                 entry=args.entry, overrides=overrides, eval_every=args.eval_every,
                 eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
-                progress=show)
-    label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}"
+                features=args.features, progress=show)
+    label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}" + (
+        f", features={args.features}" if args.features else "")
     plot_curve({label: run}, out / "curve.png", title=f"{args.id}: {label}")
     env = gym.make(args.id, **run.env_kwargs)
     agents = {name: load_agent(parse_agent_spec(f"sb3:{out / name}.zip"), env)

@@ -24,6 +24,7 @@ from mppi_gym.agents.baselines import (
     stats_path,
 )
 from mppi_gym.agents.loading import load_agent, parse_agent_spec
+from mppi_gym.agents.sb3_features import feature_map
 from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
@@ -163,6 +164,38 @@ def test_panda_reach_shaped_reward_from_hand_set_states():
     env.close()
 
 
+def test_feature_maps_are_the_observation_relative_to_the_robot():
+    env = gym.make(NAV)
+    obs, _ = env.reset(seed=2)
+    task = env.unwrapped.task
+    fmap = feature_map("point_nav", task)
+    obs = obs.copy()
+    obs[:2] = [0.5, -0.25]  # the robot somewhere else: everything moves with it
+    obs[3:5] = [0.3, 0.4]
+    f = fmap(obs)
+    assert f.shape == (fmap.dim,) == (20,)
+    goal = obs[6:8] - obs[:2]
+    np.testing.assert_allclose(f[:5], [*goal, np.linalg.norm(goal), 0.3, 0.4])
+    obstacles = obs[8:].reshape(5, 3)
+    gaps = np.linalg.norm(obstacles[:, :2] - obs[:2], axis=1) - obstacles[:, 2]
+    nearest = np.argmin(gaps)
+    np.testing.assert_allclose(f[5:8], [*(obstacles[nearest, :2] - obs[:2]), gaps[nearest]])
+    assert np.all(np.diff(f[5:].reshape(5, 3)[:, 2]) >= 0)  # nearest first
+    np.testing.assert_allclose(fmap(np.stack([obs, obs])), np.stack([f, f]))
+    with pytest.raises(ValueError, match="is for PandaReachTask, not for PointNavTask"):
+        feature_map("reach", task)
+    with pytest.raises(ValueError, match=r"takes observations \(23,\)"):
+        fmap(np.zeros(5))
+    env.close()
+    reach = gym.make(REACH)
+    obs, _ = reach.reset(seed=0)
+    f = feature_map("reach", reach.unwrapped.task)(obs)
+    hand = reach.unwrapped.data.site(EE_SITE).xpos  # the world's own forward kinematics
+    np.testing.assert_allclose(f[14:17], obs[14:17] - hand, atol=1e-9)
+    np.testing.assert_allclose(f[18:21], hand, atol=1e-9)
+    reach.close()
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """Each algorithm trained a few hundred steps through :func:`train` (tiny buffers)."""
@@ -173,6 +206,9 @@ def trained(tmp_path_factory):
         out = tmp_path_factory.mktemp(algo.lower())
         runs[algo] = train(NAV, algo, "shaped", 256, out, overrides=over, eval_every=128,
                            eval_episodes=1)
+    runs["features"] = train(NAV, "SAC", "shaped", 256, tmp_path_factory.mktemp("features"),
+                             overrides=small, eval_every=128, eval_episodes=1,
+                             shaping_gamma=1.0, features="point_nav")
     return runs
 
 
@@ -273,3 +309,27 @@ def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
     assert [e["seed"] for e in doc["episodes"]] == [0, 1] and doc["summary"]["episodes"] == 2
     assert doc["agent"]["vecnormalize"]["path"].endswith("model.vecnormalize.pkl")
     assert doc["last_checkpoint"]["summary"]["episodes"] == 2
+
+
+def test_a_feature_policy_sees_the_features_as_in_training(trained):
+    run = trained["features"]
+    assert run.features == "point_nav" and run.env_kwargs["reward_weights"].gamma == 1.0
+    env = gym.make(NAV)
+    loaded = load_agent(parse_agent_spec(f"sb3:{run.last_path}"), env)
+    assert loaded.settings["features"] == "point_nav"
+    fmap = feature_map("point_nav", env.unwrapped.task)
+    model = algorithm("SAC").load(run.last_path, device="cpu")
+    normalizer = loaded.policy.normalizer
+    assert model.observation_space.shape == (20,) and normalizer.obs_rms.mean.shape == (20,)
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        expected, _ = model.predict(normalizer.normalize_obs(fmap(obs)), deterministic=True)
+        np.testing.assert_allclose(loaded.policy.act(obs), expected, rtol=1e-6, atol=1e-7)
+    assert run_episode(gym.make(NAV, max_episode_steps=5), loaded.policy, seed=0).steps == 5
+    with pytest.raises(ValueError, match="trained on the feature map 'point_nav', not None"):
+        SB3Policy.load(run.last_path, "SAC")
+    reach = gym.make(REACH)
+    with pytest.raises(ValueError, match=f"was trained on {NAV}"):
+        load_agent(parse_agent_spec(f"sb3:{run.last_path}"), reach)
+    env.close()
+    reach.close()

@@ -6,7 +6,9 @@ stable-baselines3 and torch (and sb3-contrib, for TQC) come with the ``rl`` extr
 imported only here and in :mod:`mppi_gym.agents.sb3_training`.
 
 A checkpoint is SB3's model zip, which also records the id and the reward it was trained on
-(:func:`save_checkpoint`), and where the policy saw normalised observations, SB3's
+and the feature map its policy sees observations through, if any
+(:func:`save_checkpoint`, :mod:`mppi_gym.agents.sb3_features`), and where the policy saw
+normalised observations, SB3's
 ``VecNormalize`` statistics next to it (``NAME.vecnormalize.pkl`` beside ``NAME.zip``), which
 :meth:`SB3Policy.load` applies, so the policy normalises observations exactly as in training.
 Both files are pickles: load only checkpoints you trust.
@@ -64,16 +66,17 @@ def stats_path(model_path: str | os.PathLike[str]) -> Path:
 
 
 def save_checkpoint(model: Any, path: str | os.PathLike[str], *, env_id: str, reward: str,
-                    normalizer: Any = None) -> Path:
+                    normalizer: Any = None, features: str | None = None) -> Path:
     """Save ``model`` to ``path`` (``.zip`` added where missing) with the id and reward it was
-    trained on, and ``normalizer`` (a ``VecNormalize``, or None) beside it
-    (:func:`stats_path`). Returns the zip's path."""
+    trained on and the name of its feature map (None: the raw observation), and
+    ``normalizer`` (a ``VecNormalize``, or None) beside it (:func:`stats_path`). Returns the
+    zip's path."""
     zip_path = Path(path)
     if zip_path.suffix != ".zip":
         zip_path = zip_path.with_name(zip_path.name + ".zip")
     zip_path.parent.mkdir(parents=True, exist_ok=True)
     stats = stats_path(zip_path)
-    setattr(model, METADATA_KEY, {"env_id": env_id, "reward": reward,
+    setattr(model, METADATA_KEY, {"env_id": env_id, "reward": reward, "features": features,
                                   "vecnormalize": stats.name if normalizer is not None
                                   else None})
     model.save(zip_path)
@@ -115,23 +118,38 @@ class SB3Policy:
         deterministic: act with the policy's mean action (True) or sample it.
         normalizer: the ``VecNormalize`` the model was trained behind (its
             ``normalize_obs`` is applied to every observation first), or None.
+        features: the feature map (:class:`~mppi_gym.agents.sb3_features.FeatureMap`) the
+            model sees observations through, applied before ``normalizer``; None: none.
     """
 
-    def __init__(self, model: Any, deterministic: bool = True, normalizer: Any = None) -> None:
+    def __init__(self, model: Any, deterministic: bool = True, normalizer: Any = None,
+                 features: Any = None) -> None:
         self.model = model
         self.deterministic = deterministic
         self.normalizer = normalizer
-        self._obs_shape = tuple(model.observation_space.shape)
+        self.features = features
+        self._obs_shape = ((features.obs_dim,) if features is not None
+                           else tuple(model.observation_space.shape))
 
     @classmethod
     def load(cls, path: str, algo: str = "PPO", deterministic: bool = True,
-             stats: str | os.PathLike[str] | None = None) -> SB3Policy:
+             stats: str | os.PathLike[str] | None = None, features: Any = None) -> SB3Policy:
         """Load a model saved with ``model.save(path)`` or :func:`save_checkpoint`, with the
         observation statistics at ``stats`` or, where None, those beside it
-        (:func:`stats_path`) if there are any. A checkpoint that names statistics which are
-        missing is refused (a ValueError): the policy would see unnormalised observations."""
+        (:func:`stats_path`) if there are any, and the feature map it was trained behind
+        (``features``, built for the world's task: see
+        :func:`~mppi_gym.agents.loading.load_agent`). A checkpoint that names statistics
+        which are missing, or a feature map other than ``features``, is refused (a
+        ValueError): the policy would see other inputs than in training."""
         model = algorithm(algo).load(path, device="cpu")
-        recorded = (getattr(model, METADATA_KEY, None) or {}).get("vecnormalize")
+        meta = getattr(model, METADATA_KEY, None) or {}
+        wanted = meta.get("features")
+        given = getattr(features, "name", None)
+        if wanted != given:
+            raise ValueError(f"checkpoint {path} was trained on the feature map {wanted!r}, "
+                             f"not {given!r}" + (" (mppi_gym.agents.loading.load_agent builds "
+                                                 "it for a world)" if wanted else ""))
+        recorded = meta.get("vecnormalize")
         if stats is None:
             beside = stats_path(path)
             if recorded and not beside.exists():
@@ -140,12 +158,14 @@ class SB3Policy:
             stats = beside if beside.exists() else None
         normalizer = (load_normalizer(stats, tuple(model.observation_space.shape))
                       if stats is not None else None)
-        return cls(model, deterministic, normalizer)
+        return cls(model, deterministic, normalizer, features)
 
     def reset(self, seed: int | None = None) -> None:
         """Feed-forward policies keep no state between steps; nothing to forget."""
 
     def _prepare(self, observation: Any) -> Any:
+        if self.features is not None:
+            observation = self.features(observation)
         if self.normalizer is None:
             return observation
         return self.normalizer.normalize_obs(np.asarray(observation, dtype=np.float64))

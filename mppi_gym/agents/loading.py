@@ -215,13 +215,27 @@ def _load_sb3(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
     if trained_on is not None and env_id is not None and trained_on != env_id:
         raise ValueError(f"agent {spec.text!r} was trained on {trained_on}, not on {env_id}; "
                          f"evaluate it on {trained_on}")
-    _check_shapes(spec, data["observation_space"].shape, data["action_space"].shape, env)
+    features = None
+    if isinstance(trained, dict) and trained.get("features"):
+        from mppi_gym.agents.sb3_features import feature_map
+
+        task = getattr(env.unwrapped, "task", None)
+        try:
+            features = feature_map(trained["features"], task)
+        except ValueError as err:
+            raise ValueError(f"agent {spec.text!r}: {err}") from None
+        if tuple(data["observation_space"].shape) != (features.dim,):
+            raise ValueError(f"agent {spec.text!r} takes {data['observation_space'].shape} "
+                             f"inputs, its feature map {features.name!r} gives ({features.dim},)")
+        _check_shapes(spec, (features.obs_dim,), data["action_space"].shape, env)
+    else:
+        _check_shapes(spec, data["observation_space"].shape, data["action_space"].shape, env)
     algo = spec.algo or sb3_algorithm(data)
     if algo is None:
         raise ValueError(f"agent {spec.text!r}: cannot tell which algorithm saved {spec.path}; "
                          f"name it, e.g. sb3:PPO:{spec.path}")
     try:
-        policy = SB3Policy.load(str(spec.path), algo=algo)
+        policy = SB3Policy.load(str(spec.path), algo=algo, features=features)
     except ValueError as err:  # statistics missing, or not the policy's
         raise ValueError(f"agent {spec.text!r}: {err}") from None
     stats = stats_path(spec.path)
@@ -230,6 +244,7 @@ def _load_sb3(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
         "num_timesteps": int(getattr(policy.model, "num_timesteps", 0)),
         "deterministic": policy.deterministic, "trained_on": trained_on,
         "trained_reward": trained.get("reward") if isinstance(trained, dict) else None,
+        "features": features.name if features is not None else None,
         "vecnormalize": ({"path": str(stats.resolve()), "sha256": _sha256(stats)}
                          if policy.normalizer is not None else None)})
 

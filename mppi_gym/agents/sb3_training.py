@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from mppi_gym.agents.baselines import SB3Policy, _sb3, algorithm, save_checkpoint
+from mppi_gym.agents.sb3_features import FeatureObservation, feature_map
 from mppi_gym.evaluation import run_episodes
 
 __all__ = ["EVAL_SEED", "TRAIN_SEED", "ZOO_ENTRIES", "CurvePoint", "TrainRun", "ZooEntry",
@@ -127,6 +128,7 @@ class TrainRun:
     timesteps: int
     seed: int
     max_episode_steps: int | None
+    features: str | None = None
     wall_s: float = 0.0
     cpu_s: float = 0.0
     eval_wall_s: float = 0.0
@@ -148,7 +150,7 @@ class _Curve:
 
     def __init__(self, run: TrainRun, env: gym.Env, every: int, episodes: int,
                  save: Callable[[str], str], start: float,
-                 progress: Callable[[CurvePoint], None] | None) -> None:
+                 progress: Callable[[CurvePoint], None] | None, features: Any) -> None:
         from stable_baselines3.common.callbacks import BaseCallback
 
         curve = self
@@ -163,11 +165,13 @@ class _Curve:
         self.callback = Callback()
         self.run, self.env, self.episodes, self.save = run, env, episodes, save
         self.start, self.progress, self.next_at = start, progress, every
+        self.features = features
         self.best: tuple[float, float] = (-math.inf, -math.inf)
 
     def evaluate(self, model: Any) -> None:
         began = time.perf_counter()
-        policy = SB3Policy(model, normalizer=model.get_vec_normalize_env())
+        policy = SB3Policy(model, normalizer=model.get_vec_normalize_env(),
+                           features=self.features)
         results = run_episodes(self.env, policy, self.episodes, seed=EVAL_SEED)
         returns = np.array([r.episode_return for r in results])
         point = CurvePoint(
@@ -189,6 +193,7 @@ class _Curve:
 def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.PathLike[str],
           *, seed: int = 0, entry: str | None = None, overrides: Mapping[str, Any] | None = None,
           eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
+          features: str | None = None,
           progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
     steps on one CPU thread; checkpoints and the curve go to ``out``.
@@ -204,6 +209,8 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
         shaping_gamma: the shaped reward's potential discount; None: the algorithm's gamma
             (the shaping then keeps the optimal policy); another value adds a term in the
             distance (1: ``-(1 - gamma) w_progress distance`` per step).
+        features: the policy's feature map (:mod:`mppi_gym.agents.sb3_features`); None: the
+            raw observation.
         progress: called with every new curve point.
     """
     import torch
@@ -216,6 +223,8 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     hyper = {**zoo.kwargs, **(overrides or {})}
     probe = gym.make(env_id, reward=reward)
     weights = probe.unwrapped.reward_weights  # type: ignore[attr-defined]
+    fmap = (feature_map(features, probe.unwrapped.task)  # type: ignore[attr-defined]
+            if features is not None else None)
     max_steps = probe.spec.max_episode_steps if probe.spec is not None else None
     probe.close()
     gamma = float(hyper.get("gamma", 0.99))  # SB3's default discount
@@ -228,7 +237,14 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
-    venv: VecEnv = DummyVecEnv([lambda: Monitor(gym.make(env_id, **env_kwargs))])
+    def world() -> gym.Env:
+        env = gym.make(env_id, **env_kwargs)
+        if features is not None:
+            task = getattr(env.unwrapped, "task", None)
+            env = FeatureObservation(env, feature_map(features, task))
+        return Monitor(env)
+
+    venv: VecEnv = DummyVecEnv([world])
     normalizer = None
     if zoo.norm_obs or zoo.norm_reward:
         venv = normalizer = VecNormalize(venv, norm_obs=zoo.norm_obs,
@@ -240,15 +256,15 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     run = TrainRun(env_id, algo, next(k for k, v in ZOO_ENTRIES.items() if v is zoo),
                    {"source": zoo.source, **hyper, "norm_obs": zoo.norm_obs,
                     "norm_reward": zoo.norm_reward}, reward, env_kwargs, timesteps, seed,
-                   max_steps)
+                   max_steps, features)
 
     def save(name: str) -> str:
         return str(save_checkpoint(model, folder / name, env_id=env_id, reward=reward,
-                                   normalizer=normalizer))
+                                   normalizer=normalizer, features=features))
 
     eval_env = gym.make(env_id, **env_kwargs)
     start, cpu = time.perf_counter(), time.process_time()
-    curve = _Curve(run, eval_env, eval_every, eval_episodes, save, start, progress)
+    curve = _Curve(run, eval_env, eval_every, eval_episodes, save, start, progress, fmap)
     try:
         model.learn(total_timesteps=timesteps, callback=curve.callback)
         if not run.curve or run.curve[-1].steps != model.num_timesteps:

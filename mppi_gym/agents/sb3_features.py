@@ -1,0 +1,126 @@
+"""Policy inputs for RL baselines: the observation re-expressed relative to the robot.
+
+An MLP learns slowly from absolute coordinates (where the robot, the goal and five obstacles
+are on the map, or joint angles for an arm whose hand position it must learn to compute). A
+feature map turns one observation into what the policy sees: the goal and each obstacle
+relative to the robot (or to the end effector), obstacles sorted by distance. It uses nothing
+but the observation and, for an arm, the robot's forward kinematics (the task's own model, as
+MPPI uses it). A checkpoint records its map's name (:func:`feature_map` rebuilds it for a
+world's task), and :class:`~mppi_gym.agents.baselines.SB3Policy` applies it before the
+``VecNormalize`` statistics, exactly as in training.
+
+    point_nav   PointNav: goal - robot (2), |goal - robot|, the robot's xy velocity (2), and
+                per obstacle, nearest first: centre - robot (2) and the gap to its surface
+                (5 x 3); the yaw, which the task ignores, is left out. (20,)
+    reach       PandaReach: qpos (7), qvel (7), goal - hand (3), |goal - hand|, hand (3), and
+                per obstacle, nearest to the hand first: centre - hand (3) and the gap to its
+                surface (5 x 4). (41,)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+__all__ = ["FEATURE_MAPS", "FeatureMap", "FeatureObservation", "feature_map"]
+
+
+class FeatureMap:
+    """``obs (obs_dim,) or (n, obs_dim) -> features (dim,) or (n, dim)`` for one task.
+
+    Args:
+        name: the map's name (recorded in a checkpoint).
+        obs_dim: the observation size it takes.
+        dim: the feature size it gives.
+        one: the map of a single observation.
+    """
+
+    def __init__(self, name: str, obs_dim: int, dim: int,
+                 one: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.name, self.obs_dim, self.dim, self._one = name, obs_dim, dim, one
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape[-1:] != (self.obs_dim,) or obs.ndim not in (1, 2):
+            raise ValueError(f"feature map {self.name!r} takes observations ({self.obs_dim},) "
+                             f"or (n, {self.obs_dim}), got {obs.shape}")
+        if obs.ndim == 1:
+            return self._one(obs)
+        return np.stack([self._one(o) for o in obs])
+
+
+def _obstacles(centres: np.ndarray, radii: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Per obstacle, nearest surface first: centre - point and the gap to the surface."""
+    rel = centres - point
+    gap = np.linalg.norm(rel, axis=1) - radii
+    order = np.argsort(gap, kind="stable")
+    return np.column_stack([rel[order], gap[order]]).ravel()
+
+
+def _point_nav(task: Any) -> FeatureMap:
+    def one(obs: np.ndarray) -> np.ndarray:
+        parts = task.split_obs(obs)
+        robot = parts.qpos[:2]
+        goal = parts.goal - robot
+        obstacles = parts.scene.reshape(-1, 3)
+        return np.concatenate([goal, [np.linalg.norm(goal)], parts.qvel[:2],
+                               _obstacles(obstacles[:, :2], obstacles[:, 2], robot)])
+
+    n = task.scene_dim // 3
+    return FeatureMap("point_nav", task.obs_dim, 5 + 3 * n, one)
+
+
+def _reach(task: Any) -> FeatureMap:
+    from mppi_gym.tasks.panda_reach import EE_SITE
+
+    model = task.spec().compile()
+    data = mujoco.MjData(model)
+    ee = model.site(EE_SITE).id
+
+    def one(obs: np.ndarray) -> np.ndarray:
+        parts = task.split_obs(obs)
+        data.qpos[:] = parts.qpos
+        mujoco.mj_kinematics(model, data)
+        hand = data.site_xpos[ee].copy()
+        goal = parts.goal - hand
+        obstacles = parts.scene.reshape(-1, 4)
+        return np.concatenate([parts.qpos, parts.qvel, goal, [np.linalg.norm(goal)], hand,
+                               _obstacles(obstacles[:, :3], obstacles[:, 3], hand)])
+
+    n = task.scene_dim // 4
+    return FeatureMap("reach", task.obs_dim, task.nq + task.nv + 7 + 4 * n, one)
+
+
+# name -> (the task class it is for, its builder)
+FEATURE_MAPS: dict[str, tuple[str, Callable[[Any], FeatureMap]]] = {
+    "point_nav": ("PointNavTask", _point_nav),
+    "reach": ("PandaReachTask", _reach),
+}
+
+
+def feature_map(name: str, task: Any) -> FeatureMap:
+    """The feature map ``name`` for ``task``; a ValueError for an unknown name or a map of
+    another task."""
+    if name not in FEATURE_MAPS:
+        raise ValueError(f"unknown feature map {name!r}; maps: {', '.join(FEATURE_MAPS)}")
+    cls, build = FEATURE_MAPS[name]
+    if type(task).__name__ != cls:
+        raise ValueError(f"feature map {name!r} is for {cls}, not for {type(task).__name__}")
+    return build(task)
+
+
+class FeatureObservation(gym.ObservationWrapper):
+    """A world whose observations are ``features(obs)`` (for training behind a map)."""
+
+    def __init__(self, env: gym.Env, features: FeatureMap) -> None:
+        super().__init__(env)
+        self.features = features
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(features.dim,),
+                                                dtype=np.float64)
+
+    def observation(self, observation: Any) -> np.ndarray:
+        return self.features(observation)
