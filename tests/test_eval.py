@@ -182,6 +182,18 @@ def test_brax_checkpoint_round_trip_acts_alike(tmp_path):
 # --------------------------------------------------------------------------- the recorder
 
 
+def test_control_effort_is_the_mean_squared_fraction_of_the_applied_limit():
+    from gymnasium.spaces import Box
+
+    from mppi_gym.bench.eval_trace import control_effort
+
+    box = Box(np.array([-2.0, -1.0]), np.array([2.0, 3.0]))
+    # clipped to the box first (-4 -> -2); scaled by max(|low|, |high|): 2 and 3
+    assert control_effort(box, np.array([1.0, -4.0])) == pytest.approx((0.25 + 1 / 9) / 2)
+    assert control_effort(box, np.array([-4.0, 3.0])) == pytest.approx(1.0)
+    assert control_effort(box, np.zeros(2)) == 0.0
+
+
 def test_recorded_ess_is_one_over_the_sum_of_squared_weights():
     class WithWeights(TraceRecorder):
         """Also keeps the agent's weights of every step."""
@@ -240,6 +252,7 @@ def test_eval_random_writes_report_plots_and_a_video(tmp_path, monkeypatch, caps
     assert [e["seed"] for e in episodes] == [3, 4] and [e["steps"] for e in episodes] == [STEPS] * 2
     assert set(episodes[0]) == set(episodes[1]) and episodes[0]["agent"] == "random"
     assert episodes[0]["video"] == "videos/random_seed3.mp4" and episodes[1]["video"] is None
+    assert all(0.0 < e["control_effort"] <= 1.0 for e in episodes)  # random: about 1/3
     assert set(report["files"]) >= PLOTS
     for name in PLOTS:
         assert_plot(out / name)

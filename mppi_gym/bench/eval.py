@@ -119,16 +119,19 @@ def add_eval_command(subparsers: Any) -> None:
 
 
 def episode_record(label: str, result: Any, dt: float, video: Path | None,
-                   out: Path) -> dict[str, Any]:
+                   out: Path, effort: Sequence[float] = ()) -> dict[str, Any]:
     """One episode of the report: ``EpisodeResult.summary()`` (seed, steps, is_success,
     return, the last step's numeric info, act_ms_median) with the agent's label, act-time
-    percentiles, the time to success and the video's path (relative to ``out``) or None."""
+    percentiles, the time to success, the mean control effort over the steps
+    (:func:`~mppi_gym.bench.eval_trace.control_effort`; None without steps) and the video's
+    path (relative to ``out``) or None."""
     times = 1e3 * np.asarray(result.act_times_s)
     p50, p95, p99 = (np.percentile(times, [50, 95, 99]) if times.size else [np.nan] * 3)
     tts = time_to_success(result, dt)
     return {"agent": label, **result.summary(), "act_ms_p50": float(p50),
             "act_ms_p95": float(p95), "act_ms_p99": float(p99),
             "time_to_success": None if np.isnan(tts) else tts,
+            "control_effort": float(np.mean(effort)) if len(effort) else None,
             "video": str(video.relative_to(out)) if video is not None else None}
 
 
@@ -163,7 +166,9 @@ def summary_table(runs: Sequence[AgentRun]) -> str:
         ("return", [stat([r.episode_return for r in run.results]) for run in runs]),
         ("time to success [s]", [stat([time_to_success(r, run.traces[0].dt if run.traces
                                                          else 1.0) for r in run.results])
-                                 for run in runs])]
+                                 for run in runs]),
+        ("control effort", [stat([float(np.mean(t.effort)) if t.effort else None
+                                  for t in run.traces]) for run in runs])]
     keys = sorted({k for s in summaries for k in s["metrics"]} - {"is_success"})
     for key in keys:
         rows.append((key, [stat([r.metrics.get(key, np.nan) for r in run.results])
@@ -309,9 +314,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
                 def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
                          bar: Any = bar, recorder: TraceRecorder = recorder) -> None:
                     run.results.append(result)
-                    video = recorder.traces[i].video
+                    trace = recorder.traces[i]
                     entry["summary"] = summarize(run.results)
-                    report.add("episodes", episode_record(run.label, result, dt, video, out))
+                    report.add("episodes", episode_record(run.label, result, dt, trace.video,
+                                                          out, trace.effort))
                     bar.update(1)
                     bar.set_postfix(successes=sum(r.is_success for r in run.results))
 

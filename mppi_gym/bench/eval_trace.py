@@ -11,6 +11,9 @@ keeps an :class:`EpisodeTrace` with
 - every cost term of ``info`` (``cost_<name>``) after every step;
 - the planner's diagnostics after every step where the agent has them (``agent.last``: eta,
   beta, effective sample size, min cost);
+- the control effort of every step: ``mean((a / a_max)^2)`` over the controls of the action as
+  the world applies it (clipped to its box; ``a_max`` the larger bound in magnitude), 0 for no
+  command and 1 for every control at its limit, so agents compare whatever their action scale;
 
 and it streams rendered frames of the first episodes to a video writer.
 """
@@ -24,10 +27,21 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["DIAGNOSTICS", "EpisodeTrace", "Footprint", "TraceRecorder", "scene_footprints"]
+__all__ = ["DIAGNOSTICS", "EpisodeTrace", "Footprint", "TraceRecorder", "control_effort",
+           "scene_footprints"]
 
 # The fields of ``agent.last`` (MPPI's PlanDiagnostics) recorded after every step.
 DIAGNOSTICS = ("eta", "beta", "ess", "min_cost")
+
+
+def control_effort(space: Any, action: np.ndarray) -> float:
+    """``mean((a / a_max)^2)`` of ``action`` clipped to the Box ``space``; ``a_max`` per control
+    is max(|low|, |high|) (an unbounded or zero bound counts as 1)."""
+    low, high = np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float)
+    scale = np.maximum(np.abs(low), np.abs(high))
+    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    a = np.clip(np.asarray(action, dtype=float).reshape(low.shape), low, high)
+    return float(np.mean((a / scale) ** 2))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +66,7 @@ class EpisodeTrace:
         positions: sensor name -> (steps + 1, 3) positions, the reset's first.
         costs: term name -> (steps,) values after each step.
         diagnostics: name -> (steps,) values after each step (empty for agents without them).
+        effort: (steps,) control effort of each step (see the module's docstring).
         scene: the footprints at the reset.
         goal: (3,) the goal marker's position, or None.
         video: where its video went, or None.
@@ -62,6 +77,7 @@ class EpisodeTrace:
     positions: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)
     costs: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     diagnostics: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    effort: list[float] = dataclasses.field(default_factory=list)
     scene: list[Footprint] = dataclasses.field(default_factory=list)
     goal: np.ndarray | None = None
     video: Any = None
@@ -188,6 +204,7 @@ class TraceRecorder:
                 reward: float, info: dict[str, Any]) -> None:
         trace = self.current
         self._positions(env.unwrapped.data)
+        trace.effort.append(control_effort(env.action_space, action))
         for key, value in info.items():
             if key.startswith("cost_"):
                 trace.costs.setdefault(key[len("cost_"):], []).append(float(value))
