@@ -64,13 +64,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="the shaped reward's potential discount (default: the algorithm's)")
     p.add_argument("--features", default=None, choices=sorted(FEATURE_MAPS),
                    help="the policy sees the observation through this feature map")
+    p.add_argument("--n-envs", type=int, default=1,
+                   help="worlds stepped together; SAC/TQC update gradient_steps per vector step")
     p.add_argument("--seed", type=int, default=0, help="training seed (torch and layouts)")
     p.add_argument("--eval-every", type=int, default=10_000, help="curve spacing [steps]")
     p.add_argument("--eval-episodes", type=int, default=20, help="curve episodes per point")
     p.add_argument("--episodes", type=int, default=100, help="final evaluation: seeds 0..N-1")
     args = p.parse_args(argv)
-    if min(args.timesteps, args.eval_every, args.eval_episodes, args.episodes) < 1:
-        p.error("--timesteps, --eval-every, --eval-episodes and --episodes must be >= 1")
+    if min(args.timesteps, args.eval_every, args.eval_episodes, args.episodes, args.n_envs) < 1:
+        p.error("--timesteps, --eval-every, --eval-episodes, --episodes and --n-envs must be "
+                ">= 1")
     out = Path(args.out)
     overrides = dict(args.hp)
     if args.policy_kwarg:
@@ -81,13 +84,13 @@ def main(argv: list[str] | None = None) -> int:
 
     def show(point: Any) -> None:
         print(f"{point.steps:>8} steps {point.wall_s:7.0f} s: success {point.success_rate:.0%}, "
-              f"return {point.mean_return:8.2f}, goal distance {point.mean_goal_distance:.3f}",
-              flush=True)
+              f"return {point.mean_return:8.2f}, goal distance {point.mean_goal_distance:.3f}, "
+              f"contact steps {point.mean_contact_steps:.1f}", flush=True)
 
     run = train(args.id, args.algo, args.reward, args.timesteps, out, seed=args.seed,
                 entry=args.entry, overrides=overrides, eval_every=args.eval_every,
                 eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
-                features=args.features, progress=show)
+                features=args.features, n_envs=args.n_envs, progress=show)
     label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}" + (
         f", features={args.features}" if args.features else "")
     plot_curve({label: run}, out / "curve.png", title=f"{args.id}: {label}")

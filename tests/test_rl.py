@@ -208,7 +208,7 @@ def trained(tmp_path_factory):
                            eval_episodes=1)
     runs["features"] = train(NAV, "SAC", "shaped", 256, tmp_path_factory.mktemp("features"),
                              overrides=small, eval_every=128, eval_episodes=1,
-                             shaping_gamma=1.0, features="point_nav")
+                             shaping_gamma=1.0, features="point_nav", n_envs=2)
     return runs
 
 
@@ -314,6 +314,7 @@ def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
 def test_a_feature_policy_sees_the_features_as_in_training(trained):
     run = trained["features"]
     assert run.features == "point_nav" and run.env_kwargs["reward_weights"].gamma == 1.0
+    assert run.n_envs == 2 and [p.steps for p in run.curve] == [128, 256]  # two worlds a step
     env = gym.make(NAV)
     loaded = load_agent(parse_agent_spec(f"sb3:{run.last_path}"), env)
     assert loaded.settings["features"] == "point_nav"

@@ -20,7 +20,7 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -101,13 +101,16 @@ def zoo_entry(algo: str, name: str | None = None) -> ZooEntry:
 
 @dataclasses.dataclass(frozen=True)
 class CurvePoint:
-    """One evaluation of the learning curve (seeds EVAL_SEED, ... of the training reward)."""
+    """One evaluation of the learning curve on seeds EVAL_SEED, ...: success rate, return
+    (in the training reward) and, where the task reports them, the final goal distance and
+    the steps in contact (means over the episodes)."""
 
     steps: int
     success_rate: float
     mean_return: float
     std_return: float
     mean_goal_distance: float
+    mean_contact_steps: float
     wall_s: float
 
 
@@ -129,6 +132,7 @@ class TrainRun:
     seed: int
     max_episode_steps: int | None
     features: str | None = None
+    n_envs: int = 1
     wall_s: float = 0.0
     cpu_s: float = 0.0
     eval_wall_s: float = 0.0
@@ -180,6 +184,8 @@ class _Curve:
             mean_return=float(returns.mean()), std_return=float(returns.std()),
             mean_goal_distance=float(np.mean([r.metrics.get("goal_distance", math.nan)
                                               for r in results])),
+            mean_contact_steps=float(np.mean([r.metrics.get("contact_count", math.nan)
+                                              for r in results])),
             wall_s=time.perf_counter() - self.start)
         self.run.curve.append(point)
         if (point.success_rate, point.mean_return) > self.best:
@@ -193,7 +199,7 @@ class _Curve:
 def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.PathLike[str],
           *, seed: int = 0, entry: str | None = None, overrides: Mapping[str, Any] | None = None,
           eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
-          features: str | None = None,
+          features: str | None = None, n_envs: int = 1,
           progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
     steps on one CPU thread; checkpoints and the curve go to ``out``.
@@ -211,13 +217,17 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             distance (1: ``-(1 - gamma) w_progress distance`` per step).
         features: the policy's feature map (:mod:`mppi_gym.agents.sb3_features`); None: the
             raw observation.
+        n_envs: worlds stepped together (one process, ``DummyVecEnv``). An off-policy
+            algorithm makes ``gradient_steps`` updates per vector step, so ``n_envs`` > 1 with
+            ``gradient_steps`` 1 trades updates per sample for wall time: on a CPU where an
+            update costs ten env steps, that is the cheaper side.
         progress: called with every new curve point.
     """
     import torch
 
-    if timesteps < 1 or eval_every < 1 or eval_episodes < 1:
-        raise ValueError(f"timesteps, eval_every and eval_episodes must be >= 1, got "
-                         f"{timesteps}, {eval_every}, {eval_episodes}")
+    if timesteps < 1 or eval_every < 1 or eval_episodes < 1 or n_envs < 1:
+        raise ValueError(f"timesteps, eval_every, eval_episodes and n_envs must be >= 1, got "
+                         f"{timesteps}, {eval_every}, {eval_episodes}, {n_envs}")
     torch.set_num_threads(1)
     zoo = zoo_entry(algo, entry)
     hyper = {**zoo.kwargs, **(overrides or {})}
@@ -244,7 +254,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             env = FeatureObservation(env, feature_map(features, task))
         return Monitor(env)
 
-    venv: VecEnv = DummyVecEnv([world])
+    venv: VecEnv = DummyVecEnv([world] * n_envs)
     normalizer = None
     if zoo.norm_obs or zoo.norm_reward:
         venv = normalizer = VecNormalize(venv, norm_obs=zoo.norm_obs,
@@ -256,7 +266,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     run = TrainRun(env_id, algo, next(k for k, v in ZOO_ENTRIES.items() if v is zoo),
                    {"source": zoo.source, **hyper, "norm_obs": zoo.norm_obs,
                     "norm_reward": zoo.norm_reward}, reward, env_kwargs, timesteps, seed,
-                   max_steps, features)
+                   max_steps, features, n_envs)
 
     def save(name: str) -> str:
         return str(save_checkpoint(model, folder / name, env_id=env_id, reward=reward,
@@ -277,19 +287,22 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     return run
 
 
-def plot_curve(runs: Mapping[str, TrainRun], path: str | os.PathLike[str],
-               title: str = "") -> None:
-    """Success rate and return against training steps of each run (label -> run), as PNG."""
+def plot_curve(runs: Mapping[str, TrainRun | Sequence[CurvePoint]],
+               path: str | os.PathLike[str], title: str = "") -> None:
+    """Success rate and return against training steps of each run (label -> a run or its
+    curve), as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    curves = {label: run.curve if isinstance(run, TrainRun) else list(run)
+              for label, run in runs.items()}
     fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
-    for label, run in runs.items():
-        steps = [p.steps for p in run.curve]
-        ax_s.plot(steps, [100 * p.success_rate for p in run.curve], marker=".", label=label)
-        ax_r.plot(steps, [p.mean_return for p in run.curve], marker=".", label=label)
+    for label, curve in curves.items():
+        steps = [p.steps for p in curve]
+        ax_s.plot(steps, [100 * p.success_rate for p in curve], marker=".", label=label)
+        ax_r.plot(steps, [p.mean_return for p in curve], marker=".", label=label)
     ax_s.set(xlabel="training steps", ylabel=f"success [%] (seeds {EVAL_SEED}+)", ylim=(-3, 103))
     ax_r.set(xlabel="training steps", ylabel="return (training reward)")
     for ax in (ax_s, ax_r):
