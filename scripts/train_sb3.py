@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="the policy sees the observation through this feature map")
     p.add_argument("--n-envs", type=int, default=1,
                    help="worlds stepped together; SAC/TQC update gradient_steps per vector step")
+    p.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
+                   help="stop training after this long, then evaluate and save as at the end")
     p.add_argument("--seed", type=int, default=0, help="training seed (torch and layouts)")
     p.add_argument("--eval-every", type=int, default=10_000, help="curve spacing [steps]")
     p.add_argument("--eval-episodes", type=int, default=20, help="curve episodes per point")
@@ -90,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     run = train(args.id, args.algo, args.reward, args.timesteps, out, seed=args.seed,
                 entry=args.entry, overrides=overrides, eval_every=args.eval_every,
                 eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
-                features=args.features, n_envs=args.n_envs, progress=show)
+                features=args.features, n_envs=args.n_envs,
+                wall_limit_s=args.wall_limit, progress=show)
     label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}" + (
         f", features={args.features}" if args.features else "")
     plot_curve({label: run}, out / "curve.png", title=f"{args.id}: {label}")
@@ -109,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     write_report(out / "report.json", record,
                  "python scripts/train_sb3.py " + " ".join(shlex.quote(a) for a in argv))
     for name, res in results.items():
-        print(f"{args.id} {args.algo} {name} ({run.timesteps} steps, {run.wall_s:.0f} s): "
+        print(f"{args.id} {args.algo} {name} ({run.trained_steps} steps, {run.wall_s:.0f} s): "
               f"{sum(r.is_success for r in res)}/{len(res)} successes on seeds "
               f"0-{args.episodes - 1}")
     return 0

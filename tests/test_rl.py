@@ -311,6 +311,17 @@ def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
     assert doc["last_checkpoint"]["summary"]["episodes"] == 2
 
 
+def test_a_wall_limit_stops_training_and_still_saves(tmp_path):
+    run = train(NAV, "SAC", "shaped", 10_000, tmp_path, eval_every=5_000, eval_episodes=1,
+                overrides={"learning_starts": 10, "batch_size": 16}, wall_limit_s=1.0)
+    assert 0 < run.trained_steps < 10_000 and run.wall_limit_s == 1.0
+    assert run.curve[-1].steps == run.trained_steps  # evaluated where it stopped
+    assert (tmp_path / "last.zip").is_file() and (tmp_path / "model.zip").is_file()
+    assert run.record()["train_steps_per_s"] > 0
+    with pytest.raises(ValueError, match="wall_limit_s must be > 0"):
+        train(NAV, "SAC", "shaped", 100, tmp_path, wall_limit_s=0)
+
+
 def test_a_feature_policy_sees_the_features_as_in_training(trained):
     run = trained["features"]
     assert run.features == "point_nav" and run.env_kwargs["reward_weights"].gamma == 1.0

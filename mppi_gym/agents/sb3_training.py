@@ -133,6 +133,8 @@ class TrainRun:
     max_episode_steps: int | None
     features: str | None = None
     n_envs: int = 1
+    wall_limit_s: float | None = None
+    trained_steps: int = 0  # less than ``timesteps`` where the wall limit stopped the run
     wall_s: float = 0.0
     cpu_s: float = 0.0
     eval_wall_s: float = 0.0
@@ -144,7 +146,7 @@ class TrainRun:
     def record(self) -> dict[str, Any]:
         """The run as JSON-able data."""
         out = dataclasses.asdict(self)
-        out["train_steps_per_s"] = (self.timesteps / (self.wall_s - self.eval_wall_s)
+        out["train_steps_per_s"] = (self.trained_steps / (self.wall_s - self.eval_wall_s)
                                     if self.wall_s > self.eval_wall_s else math.nan)
         return out
 
@@ -164,7 +166,8 @@ class _Curve:
                 if self.num_timesteps >= curve.next_at:
                     curve.evaluate(self.model)
                     curve.next_at += every
-                return True
+                limit = curve.run.wall_limit_s
+                return limit is None or time.perf_counter() - curve.start < limit
 
         self.callback = Callback()
         self.run, self.env, self.episodes, self.save = run, env, episodes, save
@@ -199,7 +202,7 @@ class _Curve:
 def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.PathLike[str],
           *, seed: int = 0, entry: str | None = None, overrides: Mapping[str, Any] | None = None,
           eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
-          features: str | None = None, n_envs: int = 1,
+          features: str | None = None, n_envs: int = 1, wall_limit_s: float | None = None,
           progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
     steps on one CPU thread; checkpoints and the curve go to ``out``.
@@ -221,10 +224,14 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             algorithm makes ``gradient_steps`` updates per vector step, so ``n_envs`` > 1 with
             ``gradient_steps`` 1 trades updates per sample for wall time: on a CPU where an
             update costs ten env steps, that is the cheaper side.
+        wall_limit_s: stop training (then evaluate and save as at the end) once this many
+            seconds have passed; ``trained_steps`` says how far it got. None: no limit.
         progress: called with every new curve point.
     """
     import torch
 
+    if wall_limit_s is not None and not wall_limit_s > 0:
+        raise ValueError(f"wall_limit_s must be > 0 seconds or None, got {wall_limit_s!r}")
     if timesteps < 1 or eval_every < 1 or eval_episodes < 1 or n_envs < 1:
         raise ValueError(f"timesteps, eval_every, eval_episodes and n_envs must be >= 1, got "
                          f"{timesteps}, {eval_every}, {eval_episodes}, {n_envs}")
@@ -266,7 +273,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     run = TrainRun(env_id, algo, next(k for k, v in ZOO_ENTRIES.items() if v is zoo),
                    {"source": zoo.source, **hyper, "norm_obs": zoo.norm_obs,
                     "norm_reward": zoo.norm_reward}, reward, env_kwargs, timesteps, seed,
-                   max_steps, features, n_envs)
+                   max_steps, features, n_envs, wall_limit_s)
 
     def save(name: str) -> str:
         return str(save_checkpoint(model, folder / name, env_id=env_id, reward=reward,
@@ -281,6 +288,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             curve.evaluate(model)
     finally:
         run.wall_s, run.cpu_s = time.perf_counter() - start, time.process_time() - cpu
+        run.trained_steps = int(model.num_timesteps)
         eval_env.close()
         venv.close()
     run.last_path = save("last")
