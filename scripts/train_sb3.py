@@ -62,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
                    metavar="KEY=VALUE", help="policy_kwargs entry over the entry's")
     p.add_argument("--shaping-gamma", type=float, default=None,
                    help="the shaped reward's potential discount (default: the algorithm's)")
+    p.add_argument("--reward-weight", type=hyperparameter, action="append", default=[],
+                   metavar="KEY=VALUE", help="a shaped-reward weight over the task's, e.g. "
+                   "contact=10 (repeatable)")
     p.add_argument("--features", default=None, choices=sorted(FEATURE_MAPS),
                    help="the policy sees the observation through this feature map")
     p.add_argument("--n-envs", type=int, default=1,
@@ -92,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     run = train(args.id, args.algo, args.reward, args.timesteps, out, seed=args.seed,
                 entry=args.entry, overrides=overrides, eval_every=args.eval_every,
                 eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
+                reward_weights=dict(args.reward_weight) or None,
                 features=args.features, n_envs=args.n_envs,
                 wall_limit_s=args.wall_limit, progress=show)
     label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}" + (

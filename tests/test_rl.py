@@ -291,6 +291,7 @@ def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
     spec.loader.exec_module(script)
     out = tmp_path / "run"
     assert script.main([REACH, "--algo", "SAC", "--reward", "shaped", "--timesteps", "150",
+                        "--reward-weight", "contact=7",
                         "--hp", "learning_starts=50", "--hp", "batch_size=32",
                         "--eval-every", "100", "--eval-episodes", "1", "--episodes", "2",
                         "--out", str(out)]) == 0
@@ -305,6 +306,7 @@ def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
     assert training["timesteps"] == 150 and training["hyperparameters"]["batch_size"] == 32
     assert training["hyperparameters"]["gamma"] == 0.95  # the FetchReach-v1 entry's
     assert training["env_kwargs"]["reward_weights"]["gamma"] == 0.95
+    assert training["env_kwargs"]["reward_weights"]["contact"] == 7  # over the task's 2
     assert [p["steps"] for p in training["curve"]] == [100, 150]
     assert [e["seed"] for e in doc["episodes"]] == [0, 1] and doc["summary"]["episodes"] == 2
     assert doc["agent"]["vecnormalize"]["path"].endswith("model.vecnormalize.pkl")
@@ -320,6 +322,13 @@ def test_a_wall_limit_stops_training_and_still_saves(tmp_path):
     assert run.record()["train_steps_per_s"] > 0
     with pytest.raises(ValueError, match="wall_limit_s must be > 0"):
         train(NAV, "SAC", "shaped", 100, tmp_path, wall_limit_s=0)
+
+
+def test_reward_weights_over_the_tasks_are_checked(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown shaped-reward weights \['contakt'\]"):
+        train(REACH, "SAC", "shaped", 10, tmp_path, reward_weights={"contakt": 10.0})
+    with pytest.raises(ValueError, match="need reward='shaped'"):
+        train(REACH, "SAC", "cost", 10, tmp_path, reward_weights={"contact": 10.0})
 
 
 def test_a_feature_policy_sees_the_features_as_in_training(trained):

@@ -203,6 +203,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
           *, seed: int = 0, entry: str | None = None, overrides: Mapping[str, Any] | None = None,
           eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
           features: str | None = None, n_envs: int = 1, wall_limit_s: float | None = None,
+          reward_weights: Mapping[str, float] | None = None,
           progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
     steps on one CPU thread; checkpoints and the curve go to ``out``.
@@ -226,6 +227,8 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             update costs ten env steps, that is the cheaper side.
         wall_limit_s: stop training (then evaluate and save as at the end) once this many
             seconds have passed; ``trained_steps`` says how far it got. None: no limit.
+        reward_weights: fields of the task's shaped-reward weights over its own (e.g.
+            ``{"contact": 10.0}``); recorded in ``env_kwargs``. Only with ``reward="shaped"``.
         progress: called with every new curve point.
     """
     import torch
@@ -246,9 +249,17 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     probe.close()
     gamma = float(hyper.get("gamma", 0.99))  # SB3's default discount
     env_kwargs: dict[str, Any] = {"reward": reward}
+    if reward_weights and weights is None:
+        raise ValueError(f"reward_weights {dict(reward_weights)} need reward='shaped', got "
+                         f"reward={reward!r}")
     if weights is not None:
-        weights = dataclasses.replace(weights, gamma=gamma if shaping_gamma is None
-                                      else shaping_gamma)
+        names = {f.name for f in dataclasses.fields(weights)} - {"gamma"}
+        unknown = set(reward_weights or {}) - names
+        if unknown:
+            raise ValueError(f"unknown shaped-reward weights {sorted(unknown)} for {env_id}; "
+                             f"its weights: {sorted(names)}")
+        weights = dataclasses.replace(weights, **dict(reward_weights or {}),
+                                      gamma=gamma if shaping_gamma is None else shaping_gamma)
         env_kwargs["reward_weights"] = weights
     _sb3()  # the rl extra's ImportError first
     from stable_baselines3.common.monitor import Monitor
