@@ -1,0 +1,217 @@
+#!/usr/bin/env python
+"""benchmarks/rl/RESULTS.md and results.json: MPPI and the RL baselines, task by task.
+
+    python scripts/rl_results.py benchmarks/rl
+
+Reads what the runs wrote and runs nothing itself:
+
+- ``DIR/<task>/episodes.json``: ``mppi-gym compare ID --agents mppi,sb3:...,brax:...
+  --episodes 100 --out DIR/<task>`` (every agent on seeds 0-99 of the registered id through
+  the one evaluation loop; success is the task's own whatever reward an agent was trained on);
+- the training report of each RL agent there: ``report.json`` beside an SB3 ``model.zip``
+  (``scripts/train_sb3.py``), ``<stem>.json`` beside a Brax ``.npz`` (``scripts/train_brax.py``);
+- ``DIR/runs/*/report.json``: every SB3 training attempt, kept whether it learned or not, for
+  the attempts table and the learning curves (``DIR/<task>/curves.png``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from mppi_gym.agents.sb3_training import CurvePoint, plot_curve
+
+TASKS = {"mppi_gym/PointNav-v0": "point_nav", "mppi_gym/PandaReach-v0": "panda_reach",
+         "mppi_gym/PandaPush-v0": "panda_push"}
+
+
+def stat(values: list[Any], digits: int = 2) -> str:
+    """mean ± std of the finite values ("-" for none), with n where some are missing."""
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    if not v:
+        return "-"
+    mean = sum(v) / len(v)
+    std = math.sqrt(sum((x - mean) ** 2 for x in v) / len(v))
+    n = "" if len(v) == len(values) else f" (n={len(v)})"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}{n}"
+
+
+def reward_text(training: dict[str, Any]) -> str:
+    """The training reward, with the shaped reward's potential discount."""
+    weights = (training.get("env_kwargs") or {}).get("reward_weights")
+    reward = str(training.get("reward"))
+    return f"{reward} (potential γ {weights['gamma']:g})" if weights else reward
+
+
+def training_of(agent: dict[str, Any], root: Path) -> dict[str, Any]:
+    """What an agent's training cost, from the report its run wrote (empty for MPPI)."""
+    settings = agent["settings"]
+    if agent["kind"] == "sb3":
+        report = Path(settings["path"]).parent / "report.json"
+    elif agent["kind"] == "brax":
+        report = Path(settings["path"]).with_suffix(".json")
+    else:
+        return {}
+    if not report.is_absolute():
+        report = Path.cwd() / report
+    if not report.exists():
+        raise SystemExit(f"error: {agent['label']}: no training report at {report}; "
+                         "results without their training budget are not reported")
+    doc = json.loads(report.read_text())
+    t = doc["training"]
+    device = doc["machine"].get("gpu") or doc["machine"]["cpu"]
+    return {"report": str(report.relative_to(Path.cwd()) if report.is_relative_to(Path.cwd())
+                          else report),
+            "algo": t.get("algo", "PPO"), "reward": reward_text(t),
+            "features": t.get("features"),
+            "timesteps": t.get("trained_steps") or t.get("timesteps"),
+            "wall_s": t.get("wall_s"), "steps_per_s": t.get("train_steps_per_s",
+                                                              t.get("steps_per_s")),
+            "device": device, "date": doc["date"], "command": doc["command"]}
+
+
+def agent_rows(doc: dict[str, Any], root: Path) -> list[dict[str, Any]]:
+    """One row per agent of a compare report: its metrics over the episodes and its budget."""
+    by_agent: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for e in doc["episodes"]:
+        by_agent[e["agent"]].append(e)
+    rows = []
+    for agent in doc["agents"]:
+        eps = by_agent[agent["label"]]
+        name = agent["label"]
+        if agent["kind"] in ("sb3", "brax"):  # its run's folder says which run it is
+            path = Path(agent["settings"]["path"])
+            name = f"{agent['kind']}: {path.parent.name}/{path.name}"
+        row = {"agent": name, "kind": agent["kind"], "spec": agent["spec"],
+               "episodes": len(eps), "successes": sum(bool(e["is_success"]) for e in eps),
+               "time_to_success": stat([e["time_to_success"] for e in eps]),
+               "goal_distance": stat([e.get("goal_distance") for e in eps], 3),
+               "contact_steps": stat([e.get("contact_count") for e in eps], 1),
+               "control_effort": stat([e.get("control_effort") for e in eps], 3),
+               "act_ms_p50": _median([e["act_ms_p50"] for e in eps]),
+               "act_ms_p99": max(e["act_ms_p99"] for e in eps),
+               "training": training_of(agent, root)}
+        if agent["kind"] == "mppi":
+            config = agent["settings"]["config"]
+            row["per_step"] = (f"K {config['num_samples']} × T {config['horizon']} rollouts "
+                               f"({agent['settings']['engine']})")
+        rows.append(row)
+    return rows
+
+
+def _median(values: list[float]) -> float:
+    v = sorted(values)
+    return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
+
+
+def attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
+    """Every SB3 training run under ``root/runs``, by task: settings, budget, final result."""
+    out: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for report in sorted(root.glob("runs/*/report.json")):
+        doc = json.loads(report.read_text())
+        t = doc["training"]
+        hp = t["hyperparameters"]
+        out[doc["env_id"]].append({
+            "run": report.parent.name, "algo": t["algo"], "entry": t["entry"],
+            "reward": reward_text(t), "features": t.get("features"),
+            "n_envs": t.get("n_envs", 1), "gradient_steps": hp.get("gradient_steps", 1),
+            "timesteps": t.get("trained_steps") or t["timesteps"], "wall_s": t["wall_s"],
+            "best_steps": t["best_steps"], "curve": t["curve"],
+            "successes": doc["summary"]["successes"], "episodes": doc["summary"]["episodes"],
+            "last_successes": doc["last_checkpoint"]["summary"]["successes"],
+            "cpu": doc["machine"]["cpu"], "command": doc["command"]})
+    return out
+
+
+def curve_points(curve: list[dict[str, Any]]) -> list[CurvePoint]:
+    fields = CurvePoint.__dataclass_fields__
+    return [CurvePoint(**{k: p.get(k, math.nan) for k in fields}) for p in curve]
+
+
+def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[str, Any]]],
+             dates: dict[str, str]) -> str:
+    lines = ["# MPPI against RL baselines on the same ids and seeds", "",
+             "Written by `python scripts/rl_results.py benchmarks/rl` from the runs' own JSON "
+             "(see its docstring); do not edit by hand. Every agent ran episodes 0-99 of the "
+             "registered id (`reward=\"cost\"`: success and metrics are the task's own, whatever "
+             "the reward an agent was trained on) through `mppi-gym compare`. Means ± std over "
+             "episodes; time to success over the successful ones (n); control effort = "
+             "mean((a / a_max)^2) per step, 0 idle and 1 at the limits; act time on the "
+             "machine of the compare run.", ""]
+    for env_id, rows in tasks.items():
+        lines += [f"## {env_id}", "", f"Compare run: {dates[env_id]}.", "",
+                  "| agent | success | time to success [s] | final goal distance [m] | "
+                  "contact steps | control effort | act p50 / p99 [ms] | trained on | "
+                  "compute |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            t = r["training"]
+            if r["kind"] == "mppi":
+                trained, compute = "-", f"no training; {r['per_step']} per step"
+            elif t:
+                trained = f"reward {t['reward']}" + (f", features {t['features']}"
+                                                     if t["features"] else "")
+                compute = (f"{t['algo']}, {t['timesteps']:,} steps, {t['wall_s'] / 60:.0f} min "
+                           f"on {t['device']}")
+            else:
+                trained, compute = "-", "-"
+            lines.append(f"| {r['agent']} | {r['successes']}/{r['episodes']} | "
+                         f"{r['time_to_success']} | {r['goal_distance']} | {r['contact_steps']} "
+                         f"| {r['control_effort']} | {r['act_ms_p50']:.2f} / "
+                         f"{r['act_ms_p99']:.2f} | {trained} | {compute} |")
+        lines.append("")
+    lines += ["## Every SB3 training attempt", "",
+              "Success of the best learning-curve checkpoint (`model`) and of the last weights "
+              "(`last`) on seeds 0-99; the curve's episodes are seeds 10 000+. Curves: "
+              "`<task>/curves.png`.", "",
+              "| task | run | algorithm (rl-zoo3 entry) | reward | features | envs × "
+              "gradient steps | steps | wall [min] | best at | model | last |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for env_id, runs in tried.items():
+        for a in runs:
+            lines.append(f"| {env_id.split('/')[1]} | {a['run']} | {a['algo']} ({a['entry']}) | "
+                         f"{a['reward']} | {a['features'] or '-'} | {a['n_envs']} × "
+                         f"{a['gradient_steps']} | {a['timesteps']:,} | {a['wall_s'] / 60:.0f} "
+                         f"| {a['best_steps']:,} | {a['successes']}/{a['episodes']} | "
+                         f"{a['last_successes']}/{a['episodes']} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("root", type=Path)
+    args = p.parse_args(argv)
+    root: Path = args.root
+    tasks: dict[str, list[dict[str, Any]]] = {}
+    dates: dict[str, str] = {}
+    for env_id, name in TASKS.items():
+        report = root / name / "episodes.json"
+        if report.exists():
+            doc = json.loads(report.read_text())
+            if not doc["complete"]:
+                raise SystemExit(f"error: {report} is not complete ({doc['stopped']})")
+            tasks[env_id] = agent_rows(doc, root)
+            dates[env_id] = f"{doc['date']}, {doc['machine']['cpu']}, `{doc['command']}`"
+    if not tasks:
+        raise SystemExit(f"error: no <task>/episodes.json under {root}; run mppi-gym compare")
+    tried = attempts(root)
+    for env_id, runs in tried.items():
+        plot_curve({a["run"]: curve_points(a["curve"]) for a in runs},
+                   root / TASKS[env_id] / "curves.png", title=f"{env_id}: SB3 learning curves")
+    (root / "RESULTS.md").write_text(markdown(tasks, tried, dates))
+    (root / "results.json").write_text(json.dumps({"tasks": tasks, "attempts": {
+        k: [{kk: vv for kk, vv in a.items() if kk != "curve"} for a in v]
+        for k, v in tried.items()}}, indent=1) + "\n")
+    print(f"wrote {root / 'RESULTS.md'} and results.json")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
