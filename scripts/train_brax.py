@@ -1,15 +1,28 @@
 #!/usr/bin/env python
 """Train Brax PPO on a task's MJX copy, then evaluate it in the Gymnasium world like MPPI.
 
-    python scripts/train_brax.py mppi_gym/PointNav-v0 --timesteps 2000000 \\
-        --model runs/brax_point_nav.npz --json benchmarks/cpu/brax_ppo_point_nav.json
+    python scripts/train_brax.py mppi_gym/PointNav-v0 --reward shaped --features point_nav \\
+        --timesteps 20000000 --num-envs 2048 --batch-size 512 --num-minibatches 32 \\
+        --model runs/brax_point_nav.npz --json runs/brax_ppo_point_nav.json
 
-`--model` saves the policy for `mppi-gym eval ID --agent brax:PATH`.
+`--model` saves the policy for `mppi-gym eval ID --agent brax:PATH` (its header names the
+reward and the feature map, which the evaluation rebuilds for the world's task).
+
+`--reward shaped` trains on the task's shaped reward (`gym.make(id, reward="shaped")`, the one
+the SB3 baselines train on) with the potential's discount `--shaping-gamma` (default: PPO's
+`--discounting`, which keeps the shaping policy-invariant, as SB3's training does);
+`--features NAME` gives the policy the feature map of `mppi_gym.agents.sb3_features`.
 
 Training runs on JAX's default device (the GPU where there is one; on a CPU only small models
-are practical). The evaluation is `mppi_gym.evaluation.run_episodes` with seeds 0..N-1, the loop
-`mppi-gym run` uses for MPPI, so the JSON reports compare line by line; the training layouts come
-from seeds 1_000_000 and up (see `mppi_gym.agents.brax_ppo`).
+are practical). `--max-wall-s` ends training at the first Brax evaluation after which another
+stretch between evaluations like the last would pass that many seconds since the start
+(compilation included), and keeps the policy evaluated there. The evaluation is
+`mppi_gym.evaluation.run_episodes` with seeds 0..N-1, the loop `mppi-gym run` uses for MPPI, so
+the JSON reports compare line by line; the training layouts come from seeds 1_000_000 and up
+(see `mppi_gym.agents.brax_ppo`). The report also holds the training budget (steps, wall time,
+steps/s, the JAX devices) and the learning curve: Brax's evaluation metrics at every progress
+call (`eval/episode_reward`, `eval/episode_success` = the success rate, ...), with the wall
+time of each.
 """
 
 from __future__ import annotations
@@ -21,22 +34,78 @@ import sys
 import time
 from typing import Any
 
+import gymnasium as gym
+import jax
+
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, save_policy, train_ppo
+from mppi_gym.agents.brax_ppo import REWARDS, PPOConfig, TaskBraxEnv, save_policy, train_ppo
+from mppi_gym.agents.sb3_features import FEATURE_MAPS
 from mppi_gym.bench.report import write_report
 from mppi_gym.evaluation import results_record, run_episodes
 
 
+def _layers(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(n) for n in text.split(",") if n.strip())
+    except ValueError:
+        sizes = ()
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"expected layer sizes like 64,64, got {text!r}")
+    return sizes
+
+
+def _weight(text: str) -> tuple[str, float]:
+    key, sep, value = text.partition("=")
+    try:
+        if not sep or not key.isidentifier():
+            raise ValueError
+        return key, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    d = PPOConfig()
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("id")
-    p.add_argument("--timesteps", type=int, default=PPOConfig.num_timesteps)
-    p.add_argument("--num-envs", type=int, default=PPOConfig.num_envs)
-    p.add_argument("--reward-scaling", type=float, default=PPOConfig.reward_scaling)
-    p.add_argument("--entropy-cost", type=float, default=PPOConfig.entropy_cost)
-    p.add_argument("--learning-rate", type=float, default=PPOConfig.learning_rate)
+    p.add_argument("--reward", choices=REWARDS, default="cost",
+                   help="cost: -cost, the planner's; shaped: the task's reward for RL")
+    p.add_argument("--features", choices=sorted(FEATURE_MAPS), default=None,
+                   help="the policy's feature map (default: the raw observation)")
+    p.add_argument("--shaping-gamma", type=float, default=None,
+                   help="the shaped reward's potential discount (default: --discounting)")
+    p.add_argument("--reward-weight", type=_weight, action="append", default=[],
+                   metavar="KEY=VALUE", help="a shaped-reward weight over the task's, e.g. "
+                   "contact=10 (repeatable), as train_sb3.py takes it")
+    p.add_argument("--timesteps", type=int, default=d.num_timesteps)
+    p.add_argument("--num-envs", type=int, default=d.num_envs)
+    p.add_argument("--batch-size", type=int, default=None, help="default: --num-envs")
+    p.add_argument("--num-minibatches", type=int, default=d.num_minibatches)
+    p.add_argument("--unroll-length", type=int, default=d.unroll_length)
+    p.add_argument("--num-updates-per-batch", type=int, default=d.num_updates_per_batch)
+    p.add_argument("--learning-rate", type=float, default=d.learning_rate)
+    p.add_argument("--entropy-cost", type=float, default=d.entropy_cost)
+    p.add_argument("--discounting", type=float, default=d.discounting)
+    p.add_argument("--reward-scaling", type=float, default=d.reward_scaling)
+    p.add_argument("--clipping-epsilon", type=float, default=d.clipping_epsilon)
+    p.add_argument("--gae-lambda", type=float, default=d.gae_lambda)
+    p.add_argument("--max-grad-norm", type=float, default=d.max_grad_norm,
+                   help="gradient clipping (default: none)")
+    p.add_argument("--no-normalize-observations", action="store_true",
+                   help="feed the policy unnormalised inputs")
+    p.add_argument("--policy-layers", type=_layers, default=d.policy_hidden_layer_sizes,
+                   help="policy hidden layers, e.g. 64,64")
+    p.add_argument("--value-layers", type=_layers, default=d.value_hidden_layer_sizes,
+                   help="value hidden layers, e.g. 128,128")
+    p.add_argument("--num-evals", type=int, default=d.num_evals,
+                   help="Brax evaluations (learning-curve points, the first at step 0)")
+    p.add_argument("--num-eval-envs", type=int, default=d.num_eval_envs)
+    p.add_argument("--num-resets-per-eval", type=int, default=d.num_resets_per_eval,
+                   help="re-draw every env's start this often between evaluations")
+    p.add_argument("--max-wall-s", type=float, default=None,
+                   help="wall budget [s] of setup and training (see above)")
     p.add_argument("--layouts", type=int, default=256, help="training episode starts")
     p.add_argument("--seed", type=int, default=0, help="training seed; evaluation uses 0..N-1")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
@@ -44,31 +113,85 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="write the evaluation report here")
     args = p.parse_args(argv)
 
-    config = PPOConfig(num_timesteps=args.timesteps, num_envs=args.num_envs,
-                       batch_size=args.num_envs, reward_scaling=args.reward_scaling,
-                       entropy_cost=args.entropy_cost, learning_rate=args.learning_rate)
-    env = TaskBraxEnv(args.id, layouts=args.layouts)
+    try:
+        config = PPOConfig(
+            num_timesteps=args.timesteps, num_envs=args.num_envs,
+            batch_size=args.batch_size or args.num_envs, num_minibatches=args.num_minibatches,
+            unroll_length=args.unroll_length, num_updates_per_batch=args.num_updates_per_batch,
+            learning_rate=args.learning_rate, entropy_cost=args.entropy_cost,
+            discounting=args.discounting, reward_scaling=args.reward_scaling,
+            clipping_epsilon=args.clipping_epsilon, gae_lambda=args.gae_lambda,
+            max_grad_norm=args.max_grad_norm,
+            normalize_observations=not args.no_normalize_observations,
+            policy_hidden_layer_sizes=args.policy_layers,
+            value_hidden_layer_sizes=args.value_layers, num_evals=args.num_evals,
+            num_eval_envs=args.num_eval_envs, num_resets_per_eval=args.num_resets_per_eval)
+    except ValueError as err:
+        p.error(str(err))
+    weights = None
+    shaping_gamma = args.shaping_gamma if args.shaping_gamma is not None else args.discounting
+    overrides = dict(args.reward_weight)
+    if overrides and args.reward != "shaped":
+        p.error(f"--reward-weight {overrides} needs --reward shaped")
+    if args.reward == "shaped":
+        world: Any = gym.make(args.id, reward="shaped")  # the task's weights, as SB3 takes them
+        weights = world.unwrapped.reward_weights
+        world.close()
+        names = {f.name for f in dataclasses.fields(weights)} - {"gamma"}
+        if set(overrides) - names:
+            p.error(f"unknown shaped-reward weights {sorted(set(overrides) - names)} for "
+                    f"{args.id}; its weights: {sorted(names)}")
+        try:
+            weights = dataclasses.replace(weights, **overrides, gamma=shaping_gamma)
+        except ValueError as err:
+            p.error(str(err))
+    start = time.perf_counter()
+    env = TaskBraxEnv(args.id, layouts=args.layouts, reward=args.reward,
+                      reward_weights=weights, features=args.features)
+    setup_s = time.perf_counter() - start
     progress: list[dict[str, Any]] = []
 
     def log(step: int, metrics: Any) -> None:
-        row = {"step": int(step), **{k: float(v) for k, v in metrics.items()}}
+        row = {"step": int(step), "wall_s": time.perf_counter() - start,
+               **{k: float(v) for k, v in metrics.items()}}
         progress.append(row)
         reward = row.get("eval/episode_reward", float("nan"))
-        print(f"step {step}: eval episode reward {reward:.1f}", flush=True)
+        success = row.get("eval/episode_success", float("nan"))
+        print(f"step {step} ({row['wall_s']:.0f} s): eval episode reward {reward:.2f}, "
+              f"success {success:.2f}", flush=True)
 
-    start = time.perf_counter()
-    policy, metrics = train_ppo(env, config, seed=args.seed, progress=log)
-    train_s = time.perf_counter() - start
+    policy, metrics = train_ppo(env, config, seed=args.seed, progress=log,
+                                max_wall_s=(None if args.max_wall_s is None
+                                            else max(args.max_wall_s - setup_s, 0.0)))
+    train_s = time.perf_counter() - start - setup_s
+    steps = int(metrics["training/env_steps"])
     if args.model:
         save_policy(policy, args.model)
+    eval_start = time.perf_counter()
     results = run_episodes(args.id, policy, args.episodes, seed=0)
+    eval_s = time.perf_counter() - eval_start
+    # Steps/s after the first evaluation (compilation and the step-0 evaluation excluded).
+    later = [r for r in progress if r["step"] > 0]
+    sps_compiled = ((later[-1]["step"] - progress[0]["step"])
+                    / (later[-1]["wall_s"] - progress[0]["wall_s"])
+                    if later and progress and later[-1]["wall_s"] > progress[0]["wall_s"]
+                    else None)
     record = results_record(
         args.id, results, policy="brax PPO (MJX)", config=dataclasses.asdict(config),
-        layouts=args.layouts, train_seed=args.seed, train_s=train_s, progress=progress,
-        final_metrics=metrics)
+        reward=args.reward, features=args.features,
+        reward_weights=dataclasses.asdict(weights) if weights is not None else None,
+        shaping_gamma=shaping_gamma if args.reward == "shaped" else None,
+        layouts=args.layouts, train_seed=args.seed,
+        devices=[str(device) for device in jax.devices()], backend=jax.default_backend(),
+        train_steps=steps, setup_s=setup_s, train_s=train_s,
+        train_steps_per_s=steps / train_s if train_s > 0 else None,
+        train_steps_per_s_after_compile=sps_compiled,
+        stopped_on_wall_budget=bool(metrics["training/stopped_on_wall_budget"]),
+        max_wall_s=args.max_wall_s, eval_s=eval_s, progress=progress, final_metrics=metrics)
     summary = record["summary"]
-    print(f"{args.id} Brax PPO after {args.timesteps} steps ({train_s:.0f} s): "
-          f"{summary['successes']}/{summary['episodes']} successes")
+    print(f"{args.id} Brax PPO ({args.reward}, features {args.features}) after {steps} steps "
+          f"({train_s:.0f} s on {jax.default_backend()}): "
+          f"{summary['successes']}/{summary['episodes']} successes ({eval_s:.0f} s evaluation)")
     if args.json:
         write_report(args.json, record,
                      "python scripts/train_brax.py " + " ".join(shlex.quote(a) for a in argv))

@@ -8,6 +8,7 @@
                          applied to its observations, and a checkpoint that records its id
                          (``baselines.save_checkpoint``) is refused for another id
     brax:PATH            a Brax PPO policy written by ``mppi_gym.agents.brax_ppo.save_policy``
+                         (refused for another id; its feature map rebuilt for the world's task)
 
 :func:`parse_agent_spec` checks the text and that a checkpoint exists; :func:`load_agent`
 builds the agent for a world and checks that a checkpoint is a policy for its observation and
@@ -253,8 +254,8 @@ def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
     from mppi_gym.agents.brax_ppo import load_policy
 
     assert spec.path is not None
-    try:
-        policy = load_policy(spec.path)
+    try:  # refuses another id's checkpoint; its feature map is rebuilt for env's task
+        policy = load_policy(spec.path, env=env)
     except ValueError as err:
         raise ValueError(f"agent {spec.text!r}: {err}") from None
     ckpt = policy.checkpoint
@@ -262,7 +263,7 @@ def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
     _check_shapes(spec, (ckpt.obs_size,), np.shape(ckpt.action_low), env)
     return LoadedAgent(spec, policy, {
         "path": str(spec.path.resolve()), "sha256": _sha256(spec.path),
-        "trained_on": ckpt.env_id,
+        "trained_on": ckpt.env_id, "trained_reward": ckpt.reward, "features": ckpt.features,
         "policy_hidden_layer_sizes": list(ckpt.policy_hidden_layer_sizes),
         "normalize_observations": ckpt.normalize_observations})
 
