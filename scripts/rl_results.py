@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -48,7 +49,7 @@ def reward_text(training: dict[str, Any]) -> str:
     return f"{reward} (potential γ {weights['gamma']:g})" if weights else reward
 
 
-def training_of(agent: dict[str, Any], root: Path) -> dict[str, Any]:
+def training_of(agent: dict[str, Any]) -> dict[str, Any]:
     """What an agent's training cost, from the report its run wrote (empty for MPPI)."""
     settings = agent["settings"]
     if agent["kind"] == "sb3":
@@ -75,7 +76,7 @@ def training_of(agent: dict[str, Any], root: Path) -> dict[str, Any]:
             "device": device, "date": doc["date"], "command": doc["command"]}
 
 
-def agent_rows(doc: dict[str, Any], root: Path) -> list[dict[str, Any]]:
+def agent_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
     """One row per agent of a compare report: its metrics over the episodes and its budget."""
     by_agent: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for e in doc["episodes"]:
@@ -93,20 +94,15 @@ def agent_rows(doc: dict[str, Any], root: Path) -> list[dict[str, Any]]:
                "goal_distance": stat([e.get("goal_distance") for e in eps], 3),
                "contact_steps": stat([e.get("contact_count") for e in eps], 1),
                "control_effort": stat([e.get("control_effort") for e in eps], 3),
-               "act_ms_p50": _median([e["act_ms_p50"] for e in eps]),
+               "act_ms_p50": statistics.median(e["act_ms_p50"] for e in eps),
                "act_ms_p99": max(e["act_ms_p99"] for e in eps),
-               "training": training_of(agent, root)}
+               "training": training_of(agent)}
         if agent["kind"] == "mppi":
             config = agent["settings"]["config"]
             row["per_step"] = (f"K {config['num_samples']} × T {config['horizon']} rollouts "
                                f"({agent['settings']['engine']})")
         rows.append(row)
     return rows
-
-
-def _median(values: list[float]) -> float:
-    v = sorted(values)
-    return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
 
 
 def attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
@@ -197,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             doc = json.loads(report.read_text())
             if not doc["complete"]:
                 raise SystemExit(f"error: {report} is not complete ({doc['stopped']})")
-            tasks[env_id] = agent_rows(doc, root)
+            tasks[env_id] = agent_rows(doc)
             dates[env_id] = f"{doc['date']}, {doc['machine']['cpu']}, `{doc['command']}`"
     if not tasks:
         raise SystemExit(f"error: no <task>/episodes.json under {root}; run mppi-gym compare")
