@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, _to_ctrl, train_ppo
+from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, to_ctrl, train_ppo
 from mppi_gym.evaluation import run_episodes
 
 ENV_ID = "mppi_gym/PointNav-v0"
@@ -50,7 +50,7 @@ def test_brax_env_follows_the_gymnasium_world(brax_env):
     rewards = []
     for _ in range(60):
         action = rng.uniform(-1, 1, brax_env.action_size).astype(np.float32)
-        ctrl = np.asarray(_to_ctrl(jnp.asarray(action), brax_env.action_low, brax_env.action_high))
+        ctrl = np.asarray(to_ctrl(jnp.asarray(action), brax_env.action_low, brax_env.action_high))
         state = step(state, jnp.asarray(action))
         obs, reward, _, _, info = world.step(ctrl.astype(np.float64))
         if info["contact_count"] > 0:

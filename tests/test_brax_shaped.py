@@ -29,11 +29,11 @@ import jax.numpy as jnp
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.brax_ppo import (
     TaskBraxEnv,
-    _to_ctrl,
     initial_checkpoint,
     load_policy,
     policy_from_checkpoint,
     save_policy,
+    to_ctrl,
 )
 from mppi_gym.agents.loading import load_agent, parse_agent_spec
 from mppi_gym.agents.sb3_features import feature_map
@@ -77,7 +77,7 @@ class Pair:
 
     def ctrl(self, action: np.ndarray) -> np.ndarray:
         """The world's action for Brax's."""
-        return np.asarray(_to_ctrl(jnp.asarray(action), self.env.action_low,
+        return np.asarray(to_ctrl(jnp.asarray(action), self.env.action_low,
                                    self.env.action_high), dtype=np.float64)
 
 
@@ -168,9 +168,11 @@ def test_checkpoint_records_reward_and_features_and_eval_applies_the_map(tmp_pat
     obs, _ = world.reset(seed=0)
     fmap = feature_map("point_nav", world.unwrapped.task)
     assert policy.features is not None and policy.features.name == "point_nav"
-    np.testing.assert_array_equal(policy.act(obs),
-                                  np.asarray(policy._act(jnp.asarray(fmap(obs),
-                                                                     dtype=jnp.float32))))
+    # The same network fed the map's output by hand: act must apply the map first.
+    on_features = policy_from_checkpoint(dataclasses.replace(
+        ckpt, obs_size=fmap.dim, features=None, input_size=None))
+    np.testing.assert_array_equal(policy.act(obs), on_features.act(fmap(obs)))
+    assert not np.array_equal(on_features.act(fmap(obs)), on_features.act(obs[:fmap.dim]))
     np.testing.assert_array_equal(policy.act(obs), load_policy(path).act(obs))
     with pytest.raises(ValueError, match="trained on"):
         policy.act(obs[:-1])

@@ -251,7 +251,7 @@ def _load_sb3(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
 
 
 def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
-    from mppi_gym.agents.brax_ppo import load_policy
+    from mppi_gym.agents.brax_policy import load_policy
 
     assert spec.path is not None
     try:  # refuses another id's checkpoint; its feature map is rebuilt for env's task

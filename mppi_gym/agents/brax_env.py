@@ -1,0 +1,347 @@
+"""A registered task as a Brax environment on its MJX copy, for Brax PPO (:mod:`.brax_ppo`).
+
+:class:`TaskBraxEnv` turns a registered task into a Brax environment: the world's model on MJX
+and the observation ``[qpos, qvel, goal, scene]`` of the Gymnasium env. Its reward is one of the
+Gymnasium env's (``gym.make(id, reward=...)``), computed in JAX from the MJX data:
+
+    cost     ``-cost`` from the same :meth:`Task.cost_terms` that MPPI minimises (the default);
+    shaped   the task's shaped reward for RL (:mod:`mppi_gym.tasks.rewards`: potential-based
+             progress toward the goal, success bonus, contact, effort and time penalties) with
+             the task's weights or ``reward_weights``, from the quantities the Gymnasium env's
+             metrics read (PointNav: the robot's xy; PandaReach: the hand site's
+             ``data.site_xpos``; contact: the obstacles' ``contact`` sensors).
+
+With ``features=NAME`` the policy sees the feature map of
+:mod:`mppi_gym.agents.sb3_features` (goal and obstacles relative to the robot or the hand,
+nearest first) instead of the raw observation, computed in JAX: the same numbers as the NumPy
+map on the Gymnasium observation of the same state, so a policy trained here acts on
+``feature_map(obs)`` in the Gymnasium world.
+
+A task's scene (obstacle layout) changes model fields, which the Gymnasium env samples in NumPy
+at every reset; here a bank of ``layouts`` episode starts is drawn once with the Gymnasium env's
+own sampler (seeds ``layout_seed + i``, far from the evaluation seeds 0, 1, ...), and every Brax
+reset picks one, with that layout's model fields written into the MJX model of that episode.
+
+Episodes: for the tasks with a goal test in JAX (PointNav, PandaReach, under either reward) the
+step that reaches the goal (the task's own radius, contact or not, as the Gymnasium env's
+``terminated``) returns ``done = 1``; Brax's training wrappers then reset the episode, and the
+shaped reward's potential of that terminal state is 0, as in the Gymnasium env. Success (goal
+reached without ever touching an obstacle) pays its bonus on that step only. A caller that
+keeps stepping past ``done`` without a reset gets ``done = 1`` and reward 0 from then on (an
+absorbing end). The episode's flags (contact so far, ended) live in ``state.info`` and are
+cleared whenever the step starts from a fresh start state (``data.time == 0``), which covers
+Brax's auto-reset (it restores only ``pipeline_state`` and ``obs``). The previous goal distance
+of the potential is read from the previous ``pipeline_state``, so it too is right after an
+auto-reset. Other tasks (cost only) run to the time limit. The evaluation in the Gymnasium
+world is unchanged. ``state.metrics`` holds ``cost``, ``success``, ``goal_reached`` and
+``contact`` (steps in contact) and, for the shaped reward, each term as ``reward_<name>``; Brax
+sums them over the episode (``eval/episode_success`` is the success rate).
+
+The policy's actions in [-1, 1] are mapped onto the Gymnasium action box by :func:`to_ctrl`,
+which the trained policy (:mod:`.brax_policy`) applies too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from mppi_gym.agents.sb3_features import FeatureMap, feature_map
+from mppi_gym.engines.base import Trajectory
+
+try:
+    from brax.envs import base as envs_base
+except ImportError as _err:
+    raise ImportError(
+        f"Brax PPO needs brax, which is not installed ({_err.name} is missing): "
+        "pip install 'mppi_gym[brax]'", name=_err.name) from _err
+
+__all__ = ["REWARDS", "TaskBraxEnv", "to_ctrl"]
+
+REWARDS = ("cost", "shaped")
+
+
+def to_ctrl(action: jax.Array, low: jax.Array, high: jax.Array) -> jax.Array:
+    """Brax's actions in [-1, 1] -> the Gymnasium env's action box [low, high]."""
+    return low + (jnp.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+
+
+# --------------------------------------------------------------------------- goal tasks in JAX
+
+
+@dataclasses.dataclass(frozen=True)
+class _GoalTest:
+    """What a goal-reaching task's metrics (:class:`~mppi_gym.tasks.ObstacleCourseMetrics`)
+    and shaped reward read, for MJX data: the tracked point, the success radius [m] and the
+    ``sensordata`` addresses of the obstacles' ``contact`` sensors' first reading (found)."""
+
+    position: Callable[[Any], jax.Array]
+    radius: float
+    found: np.ndarray
+
+
+def _found(model: mujoco.MjModel, sensors: list[str]) -> np.ndarray:
+    return np.array([int(model.sensor(name).adr[0]) for name in sensors])
+
+
+def _goal_test(task: Any, model: mujoco.MjModel) -> _GoalTest | None:
+    """The JAX goal test of ``task`` (as its ``episode_metrics`` and ``shaped_reward`` define
+    it in NumPy), or None for a task without one here."""
+    name = type(task).__name__
+    if name == "PointNavTask":
+        from mppi_gym.tasks import point_nav
+
+        return _GoalTest(lambda d: d.qpos[:2], float(task.goal_radius),
+                         _found(model, point_nav.CONTACT_SENSORS))
+    if name == "PandaReachTask":
+        from mppi_gym.tasks import panda_reach
+
+        ee = model.site(panda_reach.EE_SITE).id
+        return _GoalTest(lambda d: d.site_xpos[ee], float(task.goal_radius),
+                         _found(model, panda_reach.CONTACT_SENSORS))
+    return None
+
+
+def _obstacle_features(centres: jax.Array, radii: jax.Array, point: jax.Array) -> jax.Array:
+    """Per obstacle, nearest surface first: centre - point and the gap to the surface."""
+    rel = centres - point
+    gap = jnp.linalg.norm(rel, axis=1) - radii
+    order = jnp.argsort(gap, stable=True)
+    return jnp.column_stack([rel[order], gap[order]]).ravel()
+
+
+def _split(task: Any, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    a = task.nq
+    b, c = a + task.nv, a + task.nv + task.goal_dim
+    return obs[:a], obs[a:b], obs[b:c], obs[c:]
+
+
+def _point_nav_features(task: Any, obs: jax.Array, hand: jax.Array | None) -> jax.Array:
+    qpos, qvel, goal, scene = _split(task, obs)
+    robot = qpos[:2]
+    to_goal = goal - robot
+    obstacles = scene.reshape(-1, 3)
+    return jnp.concatenate([to_goal, jnp.linalg.norm(to_goal)[None], qvel[:2],
+                            _obstacle_features(obstacles[:, :2], obstacles[:, 2], robot)])
+
+
+def _reach_features(task: Any, obs: jax.Array, hand: jax.Array | None) -> jax.Array:
+    assert hand is not None
+    qpos, qvel, goal, scene = _split(task, obs)
+    to_goal = goal - hand
+    obstacles = scene.reshape(-1, 4)
+    return jnp.concatenate([qpos, qvel, to_goal, jnp.linalg.norm(to_goal)[None], hand,
+                            _obstacle_features(obstacles[:, :3], obstacles[:, 3], hand)])
+
+
+def _reach_hand_site() -> str:
+    from mppi_gym.tasks.panda_reach import EE_SITE
+
+    return EE_SITE
+
+
+# The JAX twins of sb3_features.FEATURE_MAPS: name -> (features(task, obs, hand), the site
+# whose position at the observation's qpos is the hand (None: no hand)).
+_JAX_FEATURES: dict[str, tuple[Callable[[Any, jax.Array, jax.Array | None], jax.Array],
+                               Callable[[], str] | None]] = {
+    "point_nav": (_point_nav_features, None),
+    "reach": (_reach_features, _reach_hand_site),
+}
+
+
+class TaskBraxEnv(envs_base.Env):
+    """A registered task as a single (unbatched) Brax environment on MJX.
+
+    Args:
+        env_id: a registered ``mppi_gym/...`` id.
+        env_kwargs: ``gym.make`` keyword arguments (task options; the reward is set here).
+        layouts: episode starts (state, goal, scene) drawn up front with the env's sampler.
+        layout_seed: the seed of the first of them.
+        reward: ``"cost"`` (``-cost``, the planner's objective) or ``"shaped"`` (the task's
+            shaped reward for RL, as ``gym.make(env_id, reward="shaped")`` pays it).
+        reward_weights: the shaped reward's weights (the task's ``default_reward_weights``
+            type, e.g. :class:`~mppi_gym.tasks.rewards.GoalRewardWeights`; set ``gamma`` to
+            PPO's ``discounting``); None: the task's own, as the Gymnasium env uses them.
+        features: the policy's input: None (the raw observation) or a name of
+            :data:`~mppi_gym.agents.sb3_features.FEATURE_MAPS` for this task.
+
+    See the module docstring for episode ends, success and the metrics.
+    """
+
+    def __init__(self, env_id: str, env_kwargs: Mapping[str, Any] | None = None,
+                 layouts: int = 256, layout_seed: int = 1_000_000, *, reward: str = "cost",
+                 reward_weights: Any = None, features: str | None = None) -> None:
+        if not isinstance(layouts, int) or layouts < 1:
+            raise ValueError(f"layouts must be a positive int, got {layouts!r}")
+        if not isinstance(reward, str) or reward not in REWARDS:
+            raise ValueError(f"reward must be one of {', '.join(map(repr, REWARDS))}, got "
+                             f"{reward!r}")
+        kwargs = dict(env_kwargs or {})
+        for key in ("reward", "reward_weights"):
+            if key in kwargs:
+                raise ValueError(f"pass {key} to TaskBraxEnv itself, not in env_kwargs")
+        world: Any = gym.make(env_id, **kwargs).unwrapped
+        self.env_id = env_id
+        self.task = task = world.task
+        self.substeps = task.substeps
+        self.reward = reward
+        self.reward_weights = task.reward_weights(reward, reward_weights)  # None for "cost"
+        self._goal = _goal_test(task, world.model)
+        if reward == "shaped" and self._goal is None:
+            raise ValueError(f"{env_id}: the shaped reward of {type(task).__name__} has no JAX "
+                             "version in TaskBraxEnv; use reward='cost'")
+        self.features = features
+        self.feature_map: FeatureMap | None = None
+        self._hand: int | None = None
+        if features is not None:
+            self.feature_map = feature_map(features, task)  # ValueError: unknown or not this task's
+            self._features, hand_site = _JAX_FEATURES[features]
+            if hand_site is not None:
+                self._hand = world.model.site(hand_site()).id
+        space = world.action_space
+        # The Gymnasium action box, which the policy's [-1, 1] actions are mapped onto.
+        self.action_low, self.action_high = jnp.asarray(space.low), jnp.asarray(space.high)
+        # The shaped reward's effort is relative to each control's largest magnitude.
+        scale = np.maximum(np.abs(task.ctrl_low), np.abs(task.ctrl_high))
+        self._ctrl_scale = jnp.asarray(np.where(np.isfinite(scale) & (scale > 0), scale, 1.0))
+        starts, edits = [], []
+        for i in range(layouts):
+            obs, _ = world.reset(seed=layout_seed + i)
+            starts.append(obs)
+            edits.append(task.scene_edits(world.model, task.split_obs(obs).scene))
+        self._starts = jnp.asarray(np.stack(starts), dtype=jnp.float32)  # (L, obs_dim)
+        self._model = mjx.put_model(world.model)
+        self._edits = self._stack_edits(edits)
+        world.close()
+
+    def _stack_edits(self, edits: list[Any]) -> dict[str, tuple[np.ndarray, jax.Array]]:
+        """field -> (indices, values (L, n, ...)); every layout must edit the same entries."""
+        out: dict[str, tuple[np.ndarray, jax.Array]] = {}
+        for field, (index, _) in edits[0].items():
+            if not hasattr(self._model, field):
+                raise ValueError(f"{self.env_id}'s scene edits {field!r}, which mjx.Model lacks")
+            for e in edits:
+                if field not in e or not np.array_equal(e[field][0], index):
+                    raise ValueError(f"{self.env_id}'s layouts edit different entries of "
+                                     f"{field!r}; a bank of layouts needs the same ones")
+            out[field] = (np.asarray(index), jnp.asarray(np.stack([e[field][1] for e in edits])))
+        return out
+
+    @property
+    def scene_fields(self) -> list[str]:
+        """The MJX model fields each layout sets (those the task's scene edits)."""
+        return list(self._edits)
+
+    # -- the Brax interface -------------------------------------------------------------------
+
+    @property
+    def observation_size(self) -> int:
+        """The policy's input: the feature map's size, else the observation's."""
+        return int(self.feature_map.dim if self.feature_map is not None else self.task.obs_dim)
+
+    @property
+    def action_size(self) -> int:
+        return int(self.task.nu)
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def model_for(self, layout: jax.Array) -> Any:
+        """The MJX model with layout ``layout``'s scene fields."""
+        fields = {}
+        for field, (index, values) in self._edits.items():
+            fields[field] = getattr(self._model, field).at[index].set(values[layout])
+        return self._model.replace(**fields)
+
+    def features_of(self, data: Any, obs: jax.Array) -> jax.Array:
+        """The policy's input for the observation ``obs`` (obs_dim,) of MJX ``data``: the
+        feature map of ``obs`` (the hand at ``obs``'s qpos, by the model's kinematics), or
+        ``obs`` itself without one."""
+        if self.features is None:
+            return obs
+        hand = None
+        if self._hand is not None:
+            hand = mjx.kinematics(self._model, data).site_xpos[self._hand]
+        return self._features(self.task, obs, hand)
+
+    def _goal_metrics(self) -> dict[str, jax.Array]:
+        zero = jnp.zeros(())
+        names = ["success", "goal_reached", "contact"]
+        if self.reward == "shaped":
+            names += [f"reward_{k}" for k in ("progress", "success", "contact", "effort", "time")]
+        return dict.fromkeys(names, zero)
+
+    def reset(self, rng: jax.Array) -> Any:
+        layout = jax.random.randint(rng, (), 0, self._starts.shape[0])
+        start = self._starts[layout]
+        nq, nv = self.task.nq, self.task.nv
+        data = mjx.make_data(self._model).replace(qpos=start[:nq], qvel=start[nq:nq + nv])
+        zero = jnp.zeros(())
+        metrics: dict[str, jax.Array] = {"cost": zero}
+        info: dict[str, Any] = {"layout": layout}
+        if self._goal is not None:
+            # The start's positions (sites: the hand), as the Gymnasium env's reset computes
+            # them: the first step's potential starts from there.
+            data = mjx.forward(self.model_for(layout), data)
+            metrics.update(self._goal_metrics())
+            info.update(touched=zero, ended=zero)
+        return envs_base.State(pipeline_state=data, obs=self.features_of(data, start),
+                               reward=zero, done=zero, metrics=metrics, info=info)
+
+    def step(self, state: Any, action: jax.Array) -> Any:
+        layout = state.info["layout"]
+        model = self.model_for(layout)
+        ctrl = to_ctrl(action, self.action_low, self.action_high)
+        before = state.pipeline_state
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d),
+                                 before.replace(ctrl=ctrl))
+        nq, nv = self.task.nq, self.task.nv
+        tail = self._starts[layout, nq + nv:]  # goal and scene: fixed in an episode
+        goal = tail[: self.task.goal_dim]
+        traj = Trajectory(qpos=data.qpos[None, None], qvel=data.qvel[None, None],
+                          sensordata=data.sensordata[None, None], layout=self.task.layout)
+        cost = self.task.total_cost(traj, ctrl[None, None], goal)[0, 0]
+        obs = self.features_of(data, jnp.concatenate([data.qpos, data.qvel, tail]))
+        # Brax's wrappers add their own metrics and info to the state's; keep theirs.
+        metrics = {**state.metrics, "cost": cost}
+        if self._goal is None:
+            return state.replace(pipeline_state=data, obs=obs, reward=-cost, metrics=metrics)
+        test = self._goal
+        # A step from a start state (time 0: a reset, or Brax's auto-reset, which restores
+        # pipeline_state and obs only) begins a new episode: its flags start cleared.
+        fresh = before.time == 0
+        touched_before = jnp.where(fresh, 0.0, state.info["touched"])
+        ended_before = jnp.where(fresh, 0.0, state.info["ended"])
+        distance_before = jnp.linalg.norm(test.position(before) - goal)
+        distance = jnp.linalg.norm(test.position(data) - goal)
+        touching = jnp.any(data.sensordata[test.found] > 0).astype(jnp.float32)
+        reached = (distance < test.radius).astype(jnp.float32)
+        touched = jnp.maximum(touched_before, touching)
+        success = reached * (1.0 - touched)  # the goal without ever touching an obstacle
+        terms: dict[str, jax.Array] = {}
+        reward = -cost
+        if self.reward == "shaped":
+            w = self.reward_weights
+            phi_before, phi_after = -distance_before, (reached - 1.0) * distance  # 0: terminal
+            effort = jnp.mean((ctrl / self._ctrl_scale) ** 2)
+            terms = {"progress": w.progress * (w.gamma * phi_after - phi_before),
+                     "success": w.success * success, "contact": -w.contact * touching,
+                     "effort": -w.effort * effort, "time": -w.time * jnp.ones(())}
+            reward = sum(terms.values(), jnp.zeros(()))
+        live = 1.0 - ended_before  # past the end (no reset): absorbing, reward 0
+        metrics.update({"cost": cost * live, "success": success * live,
+                        "goal_reached": reached * live, "contact": touching * live},
+                       **{f"reward_{k}": v * live for k, v in terms.items()})
+        done = jnp.maximum(reached, ended_before)
+        info = {**state.info, "touched": touched, "ended": done}
+        return state.replace(pipeline_state=data, obs=obs, reward=reward * live, done=done,
+                             metrics=metrics, info=info)
