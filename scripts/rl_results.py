@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from mppi_gym.agents.sb3_training import CurvePoint, plot_curve
+from mppi_gym.bench.report import mean_std
 
 TASKS = {"mppi_gym/PointNav-v0": "point_nav", "mppi_gym/PandaReach-v0": "panda_reach",
          "mppi_gym/PandaPush-v0": "panda_push"}
@@ -33,13 +34,7 @@ TASKS = {"mppi_gym/PointNav-v0": "point_nav", "mppi_gym/PandaReach-v0": "panda_r
 
 def stat(values: list[Any], digits: int = 2) -> str:
     """mean ± std of the finite values ("-" for none), with n where some are missing."""
-    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
-    if not v:
-        return "-"
-    mean = sum(v) / len(v)
-    std = math.sqrt(sum((x - mean) ** 2 for x in v) / len(v))
-    n = "" if len(v) == len(values) else f" (n={len(v)})"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}{n}"
+    return mean_std(values, digits)
 
 
 def reward_text(training: dict[str, Any]) -> str:

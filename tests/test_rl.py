@@ -29,11 +29,12 @@ from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
 from mppi_gym.tasks.panda_reach import EE_SITE
-from mppi_gym.tasks.rewards import GoalRewardWeights, goal_reward_terms
+from mppi_gym.tasks.rewards import GoalRewardWeights, PushRewardWeights, goal_reward_terms
 
 NAV = "mppi_gym/PointNav-v0"
 REACH = "mppi_gym/PandaReach-v0"
-SHAPED = [NAV, REACH]
+PUSH = "mppi_gym/PandaPush-v0"
+SHAPED = [NAV, REACH, PUSH]
 CASES = [(s.id, "cost") for s in TASKS] + [(i, "shaped") for i in SHAPED]
 
 
@@ -51,8 +52,8 @@ def test_reward_option_is_checked():
     with pytest.raises(ValueError, match="PointNavTask has no reward 'dense'; its rewards: "
                                          "'cost', 'shaped'"):
         gym.make(NAV, reward="dense")
-    with pytest.raises(ValueError, match="PandaPushTask has no reward 'shaped'"):
-        gym.make("mppi_gym/PandaPush-v0", reward="shaped")
+    with pytest.raises(ValueError, match="PandaPushObjectsTask has no reward 'shaped'"):
+        gym.make("mppi_gym/PandaPushObjects-v0", reward="shaped")
     with pytest.raises(ValueError, match="reward_weights apply to reward='shaped'"):
         gym.make(NAV, reward_weights=GoalRewardWeights())
     with pytest.raises(TypeError, match="reward_weights must be GoalRewardWeights, got dict"):
@@ -161,6 +162,81 @@ def test_panda_reach_shaped_reward_from_hand_set_states():
     world.set_goal(data.site_xpos[ee] + np.array([0.03, 0.0, 0.0]))
     _, _, terminated, _, info = env.step(np.zeros(7))
     assert terminated and info["is_success"] and _shaped(info)["success"] == w.success
+    env.close()
+
+
+def _push_distances(model, data, goal):
+    """The push reward's distances from ``data``'s poses, which every metric reads (after
+    mj_step, those of the last physics step's start)."""
+    d = data
+    tip, block = d.site("panda/ee").xpos, d.body("object").xpos
+    rel, to_goal = tip[:2] - block[:2], goal[:2] - block[:2]
+    cos = rel @ to_goal / (np.linalg.norm(rel) * np.linalg.norm(to_goal) + 1e-6)
+    x = d.body("object").xmat.reshape(3, 3)[:, 0]
+    yaw = (np.arctan2(x[1], x[0]) - goal[2] + np.pi) % (2 * np.pi) - np.pi
+    return {"approach": np.linalg.norm(tip - block), "align": cos + 1.0,
+            "push": np.linalg.norm(to_goal), "yaw": abs(yaw), "height": abs(tip[2] - 0.025)}
+
+
+def test_panda_push_shaped_reward_telescopes_and_pays_success():
+    w = PushRewardWeights(gamma=1.0)
+    env = gym.make(PUSH, reward="shaped", reward_weights=w)
+    world = env.unwrapped
+    obs, _ = env.reset(seed=4)
+    goal = obs[-3:]
+    start = _push_distances(world.model, world.data, goal)
+    sums: dict = {}
+    rng = np.random.default_rng(0)
+    for _ in range(25):  # the arm sweeps about; the block may or may not move
+        _, reward, terminated, _, info = env.step(rng.uniform(-1.0, 1.0, 7))
+        terms = _shaped(info)
+        assert reward == pytest.approx(sum(terms.values())) and not terminated
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + v
+    end = _push_distances(world.model, world.data, goal)
+    for name, weight in [("approach", 5.0), ("align", 1.0), ("push", 20.0), ("yaw", 1.0),
+                         ("height", 5.0)]:
+        # gamma = 1: each potential's progress sums to its weight times the distance gained.
+        assert sums[name] == pytest.approx(weight * (start[name] - end[name]), abs=1e-9), name
+    assert sums["success"] == 0 and sums["effort"] < 0
+    assert sums["approach"] != 0 and sums["height"] != 0  # the sweep did move the tip
+    # The block set on the goal at rest: success on the next step, the bonus, phi = 0.
+    qpos = world.data.qpos.copy()
+    qpos[:3] = [goal[0], goal[1], 0.025]
+    qpos[3:7] = [np.cos(goal[2] / 2), 0.0, 0.0, np.sin(goal[2] / 2)]
+    world.set_state(qpos, np.zeros(world.model.nv))
+    for _ in range(10):  # a few steps for it to settle below the task's speed
+        before = _push_distances(world.model, world.data, goal)
+        _, _, terminated, _, info = env.step(np.zeros(7))
+        terms = _shaped(info)
+        if terminated:
+            break
+        assert terms["success"] == 0
+    assert terminated and info["is_success"] and terms["success"] == w.success
+    assert terms["push"] == pytest.approx(w.push * before["push"], abs=1e-9)
+    assert terms["approach"] == pytest.approx(w.approach * before["approach"], abs=1e-9)
+    with pytest.raises(TypeError, match="reward_weights must be PushRewardWeights"):
+        gym.make(PUSH, reward="shaped", reward_weights=GoalRewardWeights())
+    with pytest.raises(ValueError, match=r"PushRewardWeights\.push must be a finite number"):
+        PushRewardWeights(push=-1.0)
+    env.close()
+
+
+def test_push_features_are_the_block_and_tip_relative_to_each_other():
+    env = gym.make(PUSH)
+    obs, _ = env.reset(seed=3)  # after a reset the world's poses are those of obs's qpos
+    data = env.unwrapped.data
+    f = feature_map("push", env.unwrapped.task)(obs)
+    tip, block = data.site("panda/ee").xpos, data.body("object").xpos
+    assert f.shape == (34,)
+    np.testing.assert_allclose(f[:3], tip, atol=1e-9)
+    np.testing.assert_allclose(f[3:6], tip - block, atol=1e-9)
+    np.testing.assert_allclose(f[6:8], obs[-3:-1] - block[:2], atol=1e-9)
+    np.testing.assert_allclose(f[11:14], data.site("panda/ee").xmat.reshape(3, 3)[:, 2],
+                               atol=1e-9)
+    np.testing.assert_allclose(f[14:21], obs[7:14])  # the arm's joints, not the block's
+    with pytest.raises(ValueError, match="is for PandaPushTask, not for PandaReachTask"):
+        feature_map("push", gym.make(REACH).unwrapped.task)
     env.close()
 
 

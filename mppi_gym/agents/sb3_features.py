@@ -15,6 +15,9 @@ world's task), and :class:`~mppi_gym.agents.baselines.SB3Policy` applies it befo
     reach       PandaReach: qpos (7), qvel (7), goal - hand (3), |goal - hand|, hand (3), and
                 per obstacle, nearest to the hand first: centre - hand (3) and the gap to its
                 surface (5 x 4). (41,)
+    push        PandaPush: the stick tip (3), tip - block (3), goal - block in xy (2) and its
+                length, sin and cos of the block's yaw error (2), the stick's axis (3), the arm's
+                qpos (7) and qvel (7), the block's velocity (6). (34,)
 """
 
 from __future__ import annotations
@@ -95,10 +98,37 @@ def _reach(task: Any) -> FeatureMap:
     return FeatureMap("reach", task.obs_dim, task.nq + task.nv + 7 + 4 * n, one)
 
 
+def _push(task: Any) -> FeatureMap:
+    model = task.spec().compile()
+    data = mujoco.MjData(model)
+    tip_site, block = model.site("panda/ee").id, model.body("object").id
+    arm_q = np.array([model.joint(f"panda/joint{i}").qposadr[0] for i in range(1, 8)])
+    arm_v = np.array([model.joint(f"panda/joint{i}").dofadr[0] for i in range(1, 8)])
+    block_v = int(model.joint("object").dofadr[0])
+
+    def one(obs: np.ndarray) -> np.ndarray:
+        parts = task.split_obs(obs)
+        data.qpos[:] = parts.qpos
+        mujoco.mj_kinematics(model, data)
+        tip = data.site_xpos[tip_site].copy()
+        centre = data.xpos[block]
+        xaxis = data.xmat[block].reshape(3, 3)[:, 0]
+        to_goal = parts.goal[:2] - centre[:2]
+        dyaw = task.yaw_error(float(np.arctan2(xaxis[1], xaxis[0])), parts.goal)
+        return np.concatenate([tip, tip - centre, to_goal, [np.linalg.norm(to_goal)],
+                               [np.sin(dyaw), np.cos(dyaw)],
+                               data.site_xmat[tip_site].reshape(3, 3)[:, 2],
+                               parts.qpos[arm_q], parts.qvel[arm_v],
+                               parts.qvel[block_v:block_v + 6]])
+
+    return FeatureMap("push", task.obs_dim, 34, one)
+
+
 # name -> (the task class it is for, its builder)
 FEATURE_MAPS: dict[str, tuple[str, Callable[[Any], FeatureMap]]] = {
     "point_nav": ("PointNavTask", _point_nav),
     "reach": ("PandaReachTask", _reach),
+    "push": ("PandaPushTask", _push),
 }
 
 

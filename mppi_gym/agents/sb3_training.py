@@ -102,8 +102,8 @@ def zoo_entry(algo: str, name: str | None = None) -> ZooEntry:
 @dataclasses.dataclass(frozen=True)
 class CurvePoint:
     """One evaluation of the learning curve on seeds EVAL_SEED, ...: success rate, return
-    (in the training reward) and, where the task reports them, the final goal distance and
-    the steps in contact (means over the episodes)."""
+    (in the training reward) and, where the task reports them, the final goal distance (a
+    push's: the object's position error) and the steps in contact (means over the episodes)."""
 
     steps: int
     success_rate: float
@@ -112,6 +112,11 @@ class CurvePoint:
     mean_goal_distance: float
     mean_contact_steps: float
     wall_s: float
+
+
+def _goal_distance(metrics: Mapping[str, Any]) -> float:
+    """An episode's final distance to the goal [m]: a reach's or a push's object's, else nan."""
+    return float(metrics.get("goal_distance", metrics.get("position_error", math.nan)))
 
 
 @dataclasses.dataclass
@@ -185,8 +190,7 @@ class _Curve:
             steps=int(model.num_timesteps),
             success_rate=float(np.mean([r.is_success for r in results])),
             mean_return=float(returns.mean()), std_return=float(returns.std()),
-            mean_goal_distance=float(np.mean([r.metrics.get("goal_distance", math.nan)
-                                              for r in results])),
+            mean_goal_distance=float(np.mean([_goal_distance(r.metrics) for r in results])),
             mean_contact_steps=float(np.mean([r.metrics.get("contact_count", math.nan)
                                               for r in results])),
             wall_s=time.perf_counter() - self.start)

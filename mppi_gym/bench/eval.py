@@ -34,7 +34,7 @@ import numpy as np
 
 from mppi_gym.bench.commands import env_id_arg, non_negative_int, positive_int
 from mppi_gym.bench.eval_plots import AgentRun, plot_all, time_to_success
-from mppi_gym.bench.report import check_output_path
+from mppi_gym.bench.report import check_output_path, mean_std
 from mppi_gym.engines import ENGINE_CHOICES
 
 __all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
@@ -151,12 +151,7 @@ def summary_table(runs: Sequence[AgentRun]) -> str:
     pm = "±" if "utf" in (getattr(sys.stdout, "encoding", "") or "").lower() else "+-"
 
     def stat(values: Sequence[float | None]) -> str:
-        """mean ± std of the finite values, with their count where some are missing."""
-        v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=float)
-        if not v.size:
-            return "-"
-        count = "" if len(v) == len(values) else f" (n={len(v)})"
-        return f"{v.mean():.4g} {pm} {v.std():.3g}{count}"
+        return mean_std(values, pm=pm)
 
     summaries = [summarize(r.results) for r in runs]
     rows: list[tuple[str, list[str]]] = [

@@ -12,8 +12,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -124,3 +125,17 @@ class IncrementalReport:
 
     def write(self) -> None:
         write_json(self.path, self.doc)
+
+
+def mean_std(values: Sequence[float | None], digits: int | None = None, pm: str = "±") -> str:
+    """``mean ± std`` of the finite values (None and nan skipped), with their count where some
+    are missing; ``"-"`` for none. ``digits`` decimals, or None: 4 and 3 significant digits."""
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    if not v:
+        return "-"
+    mean = sum(v) / len(v)
+    std = math.sqrt(sum((x - mean) ** 2 for x in v) / len(v))
+    count = "" if len(v) == len(values) else f" (n={len(v)})"
+    if digits is None:
+        return f"{mean:.4g} {pm} {std:.3g}{count}"
+    return f"{mean:.{digits}f} {pm} {std:.{digits}f}{count}"

@@ -12,6 +12,15 @@ mass and friction are randomized +-30 % in every rollout, and the world's block 
 same ranges at every reset. The paper's metric is ``1.5 (|dx| + |dy|) + 0.01 |dpsi|`` (radians).
 
 Observation (30,): qpos (block free joint 7 + arm 7), qvel (6 + 7), goal (x, y, yaw).
+
+Shaped reward for RL (``gym.make(id, reward="shaped")``,
+:class:`~mppi_gym.tasks.rewards.PushReward`): per step and per stage ``w (gamma phi(s') -
+phi(s))`` with ``phi = -`` the stick tip's distance to the block's centre (w 5), ``cos(alpha) +
+1`` of the planner's alignment term (w 1), the block's distance to the goal [m] (w 20: a whole
+push is about 0.25 m, so about 5), its yaw error [rad] (w 1) and the tip's height error against
+the block's mid-height (w 5); ``+10`` once the push succeeds (which ends the episode, phi = 0),
+``-0.01 mean((qdot_cmd / qdot_max)^2)``; ``gamma`` = 0.99 unless
+``reward_weights=PushRewardWeights(gamma=...)`` sets the learner's.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ from mppi_gym.settings import MjxSettings, MPPIConfig, PlannerSettings, WarpSett
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive
 from mppi_gym.tasks.costs import wrap_angle
+from mppi_gym.tasks.rewards import EpisodeReward, PushReward, PushRewardWeights
 
 # Goal poses (x, y, yaw) on the table, in the robot's base frame [m, m, rad].
 POSES: dict[int, tuple[float, float, float]] = {1: (0.45, 0.15, 0.0), 2: (0.55, 0.12, np.pi / 2)}
@@ -151,6 +161,7 @@ class PandaPushTask(Task):
         mjx=MjxSettings(iterations=5),
     )
     randomize_world = True  # the paper draws the world's block too
+    default_reward_weights: ClassVar[Any] = PushRewardWeights()
     camera: ClassVar[Mapping[str, Any]] = {
         "distance": 1.6, "elevation": -45.0, "azimuth": 180.0,
         "lookat": np.array([0.5, 0.0, 0.0])}
@@ -213,3 +224,28 @@ class PandaPushTask(Task):
     def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
                         episode: Episode) -> EpisodeMetrics:
         return PushMetrics(self, episode.goal)
+
+    # ------------------------------------------------------------------ rewards for RL
+
+    def push_distances(self, model: mujoco.MjModel, data: mujoco.MjData,
+                       goal: np.ndarray) -> dict[str, float]:
+        """The shaped reward's distances at ``data`` (see the module docstring): approach [m],
+        align (cos(alpha) + 1), push [m], yaw [rad], height [m]."""
+        tip = data.site("panda/ee").xpos
+        body = data.body("object")
+        xaxis = body.xmat.reshape(3, 3)[:, 0]
+        robot_rel, goal_rel = tip[:2] - body.xpos[:2], goal[:2] - body.xpos[:2]
+        cos_alpha = float(robot_rel @ goal_rel) / (
+            float(np.linalg.norm(robot_rel) * np.linalg.norm(goal_rel)) + 1e-6)
+        return {"approach": float(np.linalg.norm(tip - body.xpos)),
+                "align": cos_alpha + 1.0,
+                "push": float(np.linalg.norm(goal_rel)),
+                "yaw": abs(self.yaw_error(float(np.arctan2(xaxis[1], xaxis[0])), goal)),
+                "height": abs(float(tip[2]) - OBJECT_HALF_HEIGHT)}
+
+    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
+                      weights: PushRewardWeights) -> EpisodeReward:
+        """The shaped reward of the module docstring."""
+        goal = np.asarray(episode.goal, dtype=float)
+        scale = np.maximum(np.abs(self.ctrl_low), np.abs(self.ctrl_high))
+        return PushReward(weights, lambda d: self.push_distances(model, d, goal), data, scale)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -158,6 +158,9 @@ class PandaPushObjectsTask(PandaPushTask):
     default_planner = dataclasses.replace(
         PandaPushTask.default_planner,
         warp=WarpSettings(iterations=5, graph_conditional=False), mjx=MjxSettings(iterations=5))
+    # PandaPush's shaped reward reads its block's half height; these objects' differ, and
+    # no RL run has tried them: cost only until one does.
+    default_reward_weights: ClassVar[Any] = None
 
     def __init__(self, object: str = "A", goal: int | None = None,
                  position_tolerance: float = 0.05, yaw_tolerance: float = 0.17,

@@ -13,8 +13,10 @@ but an RL agent learns little from it (benchmarks/NOTES.md, "RL baseline"). A ta
     effort    -w_effort mean((a / a_max)^2) over the controls
     time      -w_time on every step: the episode ends at the goal, so lingering costs
 
-Each task module says which distance and which weights it uses. Success is always the task's
-own metric (``info["is_success"]``), whatever the reward.
+Each task module says which distance and which weights it uses. A push (:class:`PushReward`)
+has one potential per stage instead of one distance: the tool to the object, the tool behind the
+object, the object to the goal, its yaw and the tool's height, each weighted. Success is always
+the task's own metric (``info["is_success"]``), whatever the reward.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["EpisodeReward", "GoalReward", "GoalRewardWeights", "goal_reward", "goal_reward_terms"]
+__all__ = ["EpisodeReward", "GoalReward", "GoalRewardWeights", "PushReward", "PushRewardWeights",
+           "goal_reward", "goal_reward_terms"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,3 +144,89 @@ def goal_reward(weights: GoalRewardWeights, data: mujoco.MjData,
     distance = float(np.linalg.norm(np.asarray(position(data), dtype=float) - goal))
     scale = np.maximum(np.abs(ctrl_low), np.abs(ctrl_high))
     return GoalReward(weights, distance, scale)
+
+
+@dataclasses.dataclass(frozen=True)
+class PushRewardWeights:
+    """Weights of the shaped push reward (:class:`PushReward`): one potential per distance.
+
+    Attributes:
+        approach: per metre of progress of the tool tip toward the object's centre (3-D).
+        align: per unit of progress of ``cos(alpha) + 1`` toward 0 (alpha: the angle between
+            tool - object and goal - object, as in the planner's ``push_align``: 0 with the
+            tool right behind the object, as seen from the goal).
+        push: per metre of progress of the object toward the goal (xy).
+        yaw: per radian of progress of the object's yaw toward the goal's.
+        height: per metre of progress of the tip's height toward the object's mid-height.
+        success: once, on the step of success.
+        effort: per unit of mean((a / a_max)^2).
+        time: per control step.
+        gamma: the potentials' discount; set it to the RL algorithm's gamma.
+    """
+
+    approach: float = 5.0
+    align: float = 1.0
+    push: float = 20.0
+    yaw: float = 1.0
+    height: float = 5.0
+    success: float = 10.0
+    effort: float = 0.01
+    time: float = 0.0
+    gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not isinstance(value, int | float) or isinstance(value, bool) \
+                    or not math.isfinite(value) or value < 0:
+                raise ValueError(f"PushRewardWeights.{field.name} must be a finite number "
+                                 f">= 0, got {value!r}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"PushRewardWeights.gamma must be in (0, 1], got {self.gamma!r}")
+
+
+# The distances of a push whose potentials PushReward weighs (PushRewardWeights fields).
+PUSH_DISTANCES = ("approach", "align", "push", "yaw", "height")
+
+
+class PushReward(EpisodeReward):
+    """A push's shaped reward: per distance ``d`` of :data:`PUSH_DISTANCES`,
+    ``w_d (gamma phi_d(s') - phi_d(s))`` with ``phi_d = -d`` (0 once the push succeeds, which
+    ends the episode), plus ``w_success`` on success, ``-w_effort mean((a / a_max)^2)`` and
+    ``-w_time``; each term under its name in ``info`` (``reward_push``, ...).
+
+    Args:
+        weights: the reward's weights.
+        distances: ``data -> {name: distance}`` for every name of :data:`PUSH_DISTANCES`.
+        data: the episode's start state.
+        ctrl_scale: (nu,) the largest magnitude of each control (effort is relative to it).
+    """
+
+    def __init__(self, weights: PushRewardWeights,
+                 distances: Callable[[mujoco.MjData], Mapping[str, float]],
+                 data: mujoco.MjData, ctrl_scale: np.ndarray) -> None:
+        self.weights = weights
+        self.distances = distances
+        self.before = self._checked(distances(data))
+        scale = np.asarray(ctrl_scale, dtype=float)
+        self.ctrl_scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+
+    @staticmethod
+    def _checked(d: Mapping[str, float]) -> dict[str, float]:
+        if set(d) != set(PUSH_DISTANCES):
+            raise ValueError(f"push distances must be {list(PUSH_DISTANCES)}, got {sorted(d)}")
+        return {k: float(v) for k, v in d.items()}
+
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray,
+             info: Mapping[str, Any]) -> dict[str, float]:
+        w = self.weights
+        success = bool(info["is_success"])
+        after = self._checked(self.distances(data))
+        terms = {name: getattr(w, name) * ((0.0 if success else -w.gamma * after[name])
+                                           + self.before[name])
+                 for name in PUSH_DISTANCES}
+        effort = float(np.mean((np.asarray(action, dtype=float) / self.ctrl_scale) ** 2))
+        terms.update(success=w.success * float(success), effort=-w.effort * effort,
+                     time=-w.time)
+        self.before = after
+        return terms
