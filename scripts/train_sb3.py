@@ -71,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="worlds stepped together; SAC/TQC update gradient_steps per vector step")
     p.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
                    help="stop training after this long, then evaluate and save as at the end")
+    p.add_argument("--resume", default=None, metavar="ZIP",
+                   help="go on training this checkpoint of an earlier run (same id, reward and "
+                        "features; see train(resume=...)): --timesteps more steps")
     p.add_argument("--seed", type=int, default=0, help="training seed (torch and layouts)")
     p.add_argument("--eval-every", type=int, default=10_000, help="curve spacing [steps]")
     p.add_argument("--eval-episodes", type=int, default=20, help="curve episodes per point")
@@ -97,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                 eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
                 reward_weights=dict(args.reward_weight) or None,
                 features=args.features, n_envs=args.n_envs,
-                wall_limit_s=args.wall_limit, progress=show)
+                wall_limit_s=args.wall_limit, resume=args.resume, progress=show)
     label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}" + (
         f", features={args.features}" if args.features else "")
     plot_curve({label: run}, out / "curve.png", title=f"{args.id}: {label}")

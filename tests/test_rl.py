@@ -389,6 +389,25 @@ def test_train_script_writes_checkpoints_curve_and_report(tmp_path):
     assert doc["last_checkpoint"]["summary"]["episodes"] == 2
 
 
+def test_resume_goes_on_from_a_checkpoint_with_its_statistics(trained, tmp_path):
+    first = trained["features"]  # SAC, point_nav features, 2 worlds, 256 steps
+    last = first.last_path
+    before = load_agent(parse_agent_spec(f"sb3:{last}"), gym.make(NAV)).policy.normalizer
+    run = train(NAV, "SAC", "shaped", 128, tmp_path, overrides={"learning_starts": 100},
+                eval_every=64, eval_episodes=1, shaping_gamma=1.0, features="point_nav",
+                n_envs=2, resume=last)
+    assert run.resumed_from == last and run.resumed_steps == first.trained_steps
+    assert run.trained_steps == first.trained_steps + 128
+    assert [p.steps for p in run.curve] == [first.trained_steps + 64, first.trained_steps + 128]
+    after = load_agent(parse_agent_spec(f"sb3:{run.last_path}"), gym.make(NAV)).policy.normalizer
+    # Kept, then updated: 128 steps and the 2 worlds' first observations.
+    assert after.obs_rms.count == pytest.approx(before.obs_rms.count + 128 + 2)
+    with pytest.raises(ValueError, match=r"was trained with .*'features': 'point_nav'"):
+        train(NAV, "SAC", "shaped", 10, tmp_path / "raw", resume=last)  # no feature map
+    with pytest.raises(ValueError, match="resume: no checkpoint at"):
+        train(NAV, "SAC", "shaped", 10, tmp_path / "none", resume=tmp_path / "missing.zip")
+
+
 def test_a_wall_limit_stops_training_and_still_saves(tmp_path):
     run = train(NAV, "SAC", "shaped", 10_000, tmp_path, eval_every=5_000, eval_episodes=1,
                 overrides={"learning_starts": 10, "batch_size": 16}, wall_limit_s=1.0)

@@ -27,7 +27,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mppi_gym.agents.baselines import SB3Policy, _sb3, algorithm, save_checkpoint
+from mppi_gym.agents.baselines import (
+    METADATA_KEY,
+    SB3Policy,
+    _sb3,
+    algorithm,
+    save_checkpoint,
+    stats_path,
+)
 from mppi_gym.agents.sb3_features import FeatureObservation, feature_map
 from mppi_gym.evaluation import run_episodes
 
@@ -139,6 +146,8 @@ class TrainRun:
     features: str | None = None
     n_envs: int = 1
     wall_limit_s: float | None = None
+    resumed_from: str | None = None  # the checkpoint it went on from (``train(resume=...)``)
+    resumed_steps: int = 0  # that checkpoint's steps; ``trained_steps`` counts on from them
     trained_steps: int = 0  # less than ``timesteps`` where the wall limit stopped the run
     wall_s: float = 0.0
     cpu_s: float = 0.0
@@ -151,7 +160,8 @@ class TrainRun:
     def record(self) -> dict[str, Any]:
         """The run as JSON-able data."""
         out = dataclasses.asdict(self)
-        out["train_steps_per_s"] = (self.trained_steps / (self.wall_s - self.eval_wall_s)
+        out["train_steps_per_s"] = ((self.trained_steps - self.resumed_steps)
+                                    / (self.wall_s - self.eval_wall_s)
                                     if self.wall_s > self.eval_wall_s else math.nan)
         return out
 
@@ -208,6 +218,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
           eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
           features: str | None = None, n_envs: int = 1, wall_limit_s: float | None = None,
           reward_weights: Mapping[str, float] | None = None,
+          resume: str | os.PathLike[str] | None = None,
           progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
     steps on one CPU thread; checkpoints and the curve go to ``out``.
@@ -233,6 +244,13 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             seconds have passed; ``trained_steps`` says how far it got. None: no limit.
         reward_weights: fields of the task's shaped-reward weights over its own (e.g.
             ``{"contact": 10.0}``); recorded in ``env_kwargs``. Only with ``reward="shaped"``.
+        resume: a checkpoint of :func:`save_checkpoint` (``model.zip`` or ``last.zip`` of an
+            earlier run of the same id, reward and feature map) to go on training:
+            its weights, optimiser state and observation statistics are loaded and
+            ``timesteps`` more steps are trained (its replay buffer is not saved: a new one
+            is filled, with the entry's ``learning_starts`` steps of random actions first).
+            The algorithm's settings are the checkpoint's; ``overrides`` and ``entry`` then
+            only label the run. Steps count on from the checkpoint's.
         progress: called with every new curve point.
     """
     import torch
@@ -278,17 +296,25 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
 
     venv: VecEnv = DummyVecEnv([world] * n_envs)
     normalizer = None
-    if zoo.norm_obs or zoo.norm_reward:
-        venv = normalizer = VecNormalize(venv, norm_obs=zoo.norm_obs,
-                                         norm_reward=zoo.norm_reward, gamma=gamma)
-    model = algorithm(algo)("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hyper)
+    if resume is not None:
+        model, venv, normalizer = _resumed(algo, resume, venv, env_id=env_id, reward=reward,
+                                           features=features, seed=seed)
+        model.learning_starts = model.num_timesteps + int(hyper.get("learning_starts", 100))
+    else:
+        if zoo.norm_obs or zoo.norm_reward:
+            venv = normalizer = VecNormalize(venv, norm_obs=zoo.norm_obs,
+                                             norm_reward=zoo.norm_reward, gamma=gamma)
+        model = algorithm(algo)("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
+                                **hyper)
     venv.seed(TRAIN_SEED + seed)  # training layouts apart from every evaluation's seeds
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     run = TrainRun(env_id, algo, next(k for k, v in ZOO_ENTRIES.items() if v is zoo),
                    {"source": zoo.source, **hyper, "norm_obs": zoo.norm_obs,
                     "norm_reward": zoo.norm_reward}, reward, env_kwargs, timesteps, seed,
-                   max_steps, features, n_envs, wall_limit_s)
+                   max_steps, features, n_envs, wall_limit_s,
+                   resumed_from=str(resume) if resume is not None else None,
+                   resumed_steps=int(model.num_timesteps) if resume is not None else 0)
 
     def save(name: str) -> str:
         return str(save_checkpoint(model, folder / name, env_id=env_id, reward=reward,
@@ -297,8 +323,10 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     eval_env = gym.make(env_id, **env_kwargs)
     start, cpu = time.perf_counter(), time.process_time()
     curve = _Curve(run, eval_env, eval_every, eval_episodes, save, start, progress, fmap)
+    curve.next_at += run.resumed_steps
     try:
-        model.learn(total_timesteps=timesteps, callback=curve.callback)
+        model.learn(total_timesteps=timesteps, callback=curve.callback,
+                    reset_num_timesteps=resume is None)
         if not run.curve or run.curve[-1].steps != model.num_timesteps:
             curve.evaluate(model)
     finally:
@@ -308,6 +336,33 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
         venv.close()
     run.last_path = save("last")
     return run
+
+
+def _resumed(algo: str, path: str | os.PathLike[str], venv: Any, *, env_id: str, reward: str,
+             features: str | None, seed: int) -> tuple[Any, Any, Any]:
+    """The model of checkpoint ``path`` on ``venv`` (behind its saved statistics, which go on
+    updating), checked to be of ``algo``, ``env_id``, ``reward`` and ``features``:
+    (model, the env it trains on, the normaliser or None)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not Path(path).is_file():
+        raise ValueError(f"resume: no checkpoint at {path}")
+    model = algorithm(algo).load(path, device="cpu")
+    meta = getattr(model, METADATA_KEY, None) or {}
+    want = {"env_id": env_id, "reward": reward, "features": features}
+    have = {k: meta.get(k) for k in want}
+    if have != want:
+        raise ValueError(f"resume: {path} was trained with {have}, this run is {want}")
+    normalizer = None
+    if meta.get("vecnormalize"):
+        stats = stats_path(path)
+        if not stats.exists():
+            raise ValueError(f"resume: {path} was trained on normalised observations, but its "
+                             f"statistics {stats} are missing")
+        venv = normalizer = VecNormalize.load(str(stats), venv)
+        normalizer.training = True
+    model = algorithm(algo).load(path, env=venv, device="cpu", seed=seed)
+    return model, venv, normalizer
 
 
 def plot_curve(runs: Mapping[str, TrainRun | Sequence[CurvePoint]],
