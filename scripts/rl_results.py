@@ -108,7 +108,9 @@ def attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
         t = doc["training"]
         hp = t["hyperparameters"]
         out[doc["env_id"]].append({
-            "run": report.parent.name, "algo": t["algo"], "entry": t["entry"],
+            "run": report.parent.name + (f" (resumed at {t['resumed_steps']:,} steps)"
+                                         if t.get("resumed_from") else ""),
+            "algo": t["algo"], "entry": t["entry"],
             "reward": reward_text(t), "features": t.get("features"),
             "n_envs": t.get("n_envs", 1), "gradient_steps": hp.get("gradient_steps", 1),
             "timesteps": t.get("trained_steps") or t["timesteps"], "wall_s": t["wall_s"],
