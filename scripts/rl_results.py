@@ -6,7 +6,7 @@
 Reads what the runs wrote and runs nothing itself:
 
 - ``DIR/<task>/episodes.json``: ``mppi-gym compare ID --agents mppi,sb3:...,brax:...
-  --episodes 100 --out DIR/<task>`` (every agent on seeds 0-99 of the registered id through
+  --episodes N --out DIR/<task>`` (every agent on seeds 0..N-1 of the registered id through
   the one evaluation loop; success is the task's own whatever reward an agent was trained on);
 - the training report of each RL agent there: ``report.json`` beside an SB3 ``model.zip``
   (``scripts/train_sb3.py``), ``<stem>.json`` beside a Brax ``.npz`` (``scripts/train_brax.py``);
@@ -66,6 +66,7 @@ def training_of(agent: dict[str, Any]) -> dict[str, Any]:
             "algo": t.get("algo", "PPO"), "reward": reward_text(t),
             "features": t.get("features"),
             "timesteps": t.get("trained_steps") or t.get("timesteps"),
+            "resumed_steps": t.get("resumed_steps", 0),
             "wall_s": t.get("wall_s"), "steps_per_s": t.get("train_steps_per_s",
                                                               t.get("steps_per_s")),
             "device": device, "date": doc["date"], "command": doc["command"]}
@@ -86,7 +87,9 @@ def agent_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
         row = {"agent": name, "kind": agent["kind"], "spec": agent["spec"],
                "episodes": len(eps), "successes": sum(bool(e["is_success"]) for e in eps),
                "time_to_success": stat([e["time_to_success"] for e in eps]),
-               "goal_distance": stat([e.get("goal_distance") for e in eps], 3),
+               # a push's: the object's position error
+               "goal_distance": stat([e.get("goal_distance", e.get("position_error"))
+                                      for e in eps], 3),
                "contact_steps": stat([e.get("contact_count") for e in eps], 1),
                "control_effort": stat([e.get("control_effort") for e in eps], 3),
                "act_ms_p50": statistics.median(e["act_ms_p50"] for e in eps),
@@ -130,7 +133,8 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
              dates: dict[str, str]) -> str:
     lines = ["# MPPI against RL baselines on the same ids and seeds", "",
              "Written by `python scripts/rl_results.py benchmarks/rl` from the runs' own JSON "
-             "(see its docstring); do not edit by hand. Every agent ran episodes 0-99 of the "
+             "(see its docstring); do not edit by hand. Every agent of a task ran the same "
+             "episodes, seeds 0 to N - 1 (N in its success column), of the "
              "registered id (`reward=\"cost\"`: success and metrics are the task's own, whatever "
              "the reward an agent was trained on) through `mppi-gym compare`. Means ± std over "
              "episodes; time to success over the successful ones (n); control effort = "
@@ -138,7 +142,8 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
              "machine of the compare run.", ""]
     for env_id, rows in tasks.items():
         lines += [f"## {env_id}", "", f"Compare run: {dates[env_id]}.", "",
-                  "| agent | success | time to success [s] | final goal distance [m] | "
+                  "| agent | success | time to success [s] | final goal distance [m] (push: the "
+                  "object's) | "
                   "contact steps | control effort | act p50 / p99 [ms] | trained on | "
                   "compute |", "|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
@@ -148,8 +153,10 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
             elif t:
                 trained = f"reward {t['reward']}" + (f", features {t['features']}"
                                                      if t["features"] else "")
-                compute = (f"{t['algo']}, {t['timesteps']:,} steps, {t['wall_s'] / 60:.0f} min "
-                           f"on {t['device']}")
+                resumed = (f" (resumed at {t['resumed_steps']:,}; the wall time is after it)"
+                           if t.get("resumed_steps") else "")
+                compute = (f"{t['algo']}, {t['timesteps']:,} steps{resumed}, "
+                           f"{t['wall_s'] / 60:.0f} min on {t['device']}")
             else:
                 trained, compute = "-", "-"
             lines.append(f"| {r['agent']} | {r['successes']}/{r['episodes']} | "
