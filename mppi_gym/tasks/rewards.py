@@ -34,6 +34,18 @@ __all__ = ["EpisodeReward", "GoalReward", "GoalRewardWeights", "PushReward", "Pu
            "goal_reward", "goal_reward_terms"]
 
 
+def _check_weights(weights: Any) -> None:
+    """Every field of a weights dataclass a finite number >= 0, its ``gamma`` in (0, 1]."""
+    name = type(weights).__name__
+    for field in dataclasses.fields(weights):
+        value = getattr(weights, field.name)
+        if not isinstance(value, int | float) or isinstance(value, bool) \
+                or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{name}.{field.name} must be a finite number >= 0, got {value!r}")
+    if not 0.0 < weights.gamma <= 1.0:
+        raise ValueError(f"{name}.gamma must be in (0, 1], got {weights.gamma!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class GoalRewardWeights:
     """Weights of the shaped goal-reaching reward (see the module docstring).
@@ -55,14 +67,7 @@ class GoalRewardWeights:
     gamma: float = 0.99
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not isinstance(value, int | float) or isinstance(value, bool) \
-                    or not math.isfinite(value) or value < 0:
-                raise ValueError(f"GoalRewardWeights.{field.name} must be a finite number "
-                                 f">= 0, got {value!r}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"GoalRewardWeights.gamma must be in (0, 1], got {self.gamma!r}")
+        _check_weights(self)
 
 
 def goal_reward_terms(distance_before: float, distance_after: float, *, terminated: bool,
@@ -175,14 +180,7 @@ class PushRewardWeights:
     gamma: float = 0.99
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not isinstance(value, int | float) or isinstance(value, bool) \
-                    or not math.isfinite(value) or value < 0:
-                raise ValueError(f"PushRewardWeights.{field.name} must be a finite number "
-                                 f">= 0, got {value!r}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"PushRewardWeights.gamma must be in (0, 1], got {self.gamma!r}")
+        _check_weights(self)
 
 
 # The distances of a push whose potentials PushReward weighs (PushRewardWeights fields).
