@@ -361,7 +361,8 @@ def _resumed(algo: str, path: str | os.PathLike[str], venv: Any, *, env_id: str,
                              f"statistics {stats} are missing")
         venv = normalizer = VecNormalize.load(str(stats), venv)
         normalizer.training = True
-    model = algorithm(algo).load(path, env=venv, device="cpu", seed=seed)
+    model.set_env(venv)
+    model.set_random_seed(seed)
     return model, venv, normalizer
 
 
