@@ -95,7 +95,11 @@ def error_reply(request_id: int | None, code: str, text: str) -> dict[str, Any]:
 
 def encode(msg: Mapping[str, Any]) -> bytes:
     """``msg`` as compact UTF-8 JSON; NaN and infinities become null."""
-    return json.dumps(_finite_or_none(msg), allow_nan=False, separators=(",", ":")).encode()
+    try:  # nearly every message is finite: encode it as it is, and walk it only if not
+        text = json.dumps(msg, allow_nan=False, separators=(",", ":"))
+    except ValueError:
+        text = json.dumps(_finite_or_none(msg), allow_nan=False, separators=(",", ":"))
+    return text.encode()
 
 
 def decode(data: bytes, max_bytes: int | None = None,
@@ -151,8 +155,14 @@ def numbers(msg: Mapping[str, Any], key: str, shape: tuple[int, ...],
     return array
 
 
+_NUMBER_TYPES = (float, int)  # exact types: bool (a subclass of int) is not a number here
+
+
 def _only_numbers(value: Any) -> bool:
     if isinstance(value, list):
+        # A flat list of numbers (every observation, action and plan row) without a call each.
+        if all(type(v) in _NUMBER_TYPES for v in value):
+            return True
         return all(_only_numbers(v) for v in value)
     return isinstance(value, int | float) and not isinstance(value, bool)
 
