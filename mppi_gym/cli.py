@@ -117,6 +117,11 @@ def _world_and_agent(args: argparse.Namespace) -> tuple[Any, Any]:
         raise SystemExit(f"error: {args.id}: reset(seed={args.seed}) failed with these "
                          f"options: {err}") from None
     task = env.unwrapped.task  # type: ignore[attr-defined]
+    try:  # the planner's copies only: the world keeps its own model
+        task.planner = replace_from_strings(task.planner, args.planner_option)
+    except ValueError as err:
+        env.close()
+        raise SystemExit(f"error: --planner-option: {err}") from None
     overrides: dict[str, Any] = {"seed": args.seed}
     if args.samples is not None:
         overrides["num_samples"] = args.samples
@@ -240,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
                      help="a field of the engine's settings over the task's, e.g. "
                           "iterations=4 or device=cpu for warp (see mppi_gym.settings)")
+    run.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
+                     help="a field of the task's PlannerSettings over its own, e.g. "
+                          "substeps=1: the planner's physics steps per control step")
     add_realtime_arguments(run)
     add_viewer_arguments(run)
     run.set_defaults(func=cmd_run)

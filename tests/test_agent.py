@@ -15,6 +15,7 @@ from conftest import PUSHER_XML
 import mppi_gym
 from mppi_gym.agents import MPPIAgent, MPPIConfig
 from mppi_gym.agents.mppi import discounted_cost, importance_weights, jit_update, time_shift
+from mppi_gym.engines import State
 from mppi_gym.settings import MujocoSettings, PlannerSettings, WarpSettings
 from mppi_gym.tasks import Task
 
@@ -249,6 +250,37 @@ def test_planner_options_reach_the_planner_copies_only():
     with pytest.raises(ValueError, match=r"'iteratoins' is not a field of mujoco\.MjOption; "
                                          "valid fields: ccd_iterations"):
         PlannerSettings(options={"iteratoins": 3})
+
+
+def test_planner_substeps_keep_the_control_step_and_leave_the_world_alone():
+    class Fine(PusherReach):
+        substeps = 4  # the world: 4 x 0.01 s per control step
+
+    task = Fine(planner=PlannerSettings(substeps=1))
+    agent = MPPIAgent(task, engine="mujoco")
+    assert task.planner_substeps == 1 and agent.engine.substeps == 1
+    assert all(v.opt.timestep == pytest.approx(0.04) for v in agent.variants)
+    world = task.spec().compile()
+    assert world.opt.timestep == pytest.approx(0.01)
+    # Full speed in x for T control steps: the planner's one coarse step per control step
+    # covers the same time as the world's four, so the pusher ends up where the world's does
+    # (a time step left at 0.01 would cover a quarter of the time and a quarter of the way).
+    T = agent.config.horizon
+    controls = np.zeros((agent.config.num_samples, T, task.nu))
+    controls[..., 0] = 1.0
+    start = State(world.qpos0.copy(), np.zeros(task.nv))
+    traj = agent.engine.rollout(start, jnp.asarray(controls))
+    data = mujoco.MjData(world)
+    data.ctrl[:] = controls[0, 0]
+    mujoco.mj_step(world, data, nstep=4 * T)
+    planner_x = float(np.asarray(traj.qpos)[0, -1, 0])
+    assert data.qpos[0] > 0.25
+    assert planner_x == pytest.approx(data.qpos[0], abs=0.03)  # the coarse step lags a little
+    agent.close()
+    with pytest.raises(ValueError, match=r"PlannerSettings\.substeps must be a positive int"):
+        PlannerSettings(substeps=0)
+    with pytest.raises(ValueError, match=r"set substeps or options\['timestep'\], not both"):
+        PlannerSettings(substeps=1, options={"timestep": 0.01})
 
 
 def test_malformed_task_models_are_named(tmp_path):

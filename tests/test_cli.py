@@ -129,6 +129,10 @@ def no_warp(monkeypatch):
          "MujocoSettings has no field 'nthreads'; valid fields: nthread"),
         ([*POINT_NAV, "--engine-option", "nthread=many"], "cannot read 'many'"),
         ([*POINT_NAV, "--engine-option", "nthread"], "'nthread' is not KEY=VALUE"),
+        ([*POINT_NAV, "--planner-option", "substep=1"],
+         "--planner-option: PlannerSettings has no field 'substep'; valid fields: options"),
+        ([*POINT_NAV, "--planner-option", "substeps=0"],
+         "PlannerSettings.substeps must be a positive int or None, got 0"),
         (["run", "mppi_gym/PandaPush-v0", "--env-kwarg", "goal_pose"],
          "--env-kwarg wants KEY=VALUE"),
         (["run", "mppi_gym/PandaPush-v0", "--env-kwarg", "goal_pose=7"],
@@ -204,8 +208,19 @@ def test_env_kwargs_reach_the_env(tmp_path):
                  "--engine", "mujoco", "--json", str(path)]) == 0
     report = json.loads(path.read_text())
     assert report["env_kwargs"] == {"goal_pose": 2, "success_cost": 5.0}
+    assert report["planner_model"]["substeps"] == 2  # the task's own
     # A success threshold of 5.0 is met as soon as the block settles.
     assert report["episodes"][0]["is_success"]
+
+
+def test_planner_options_reach_the_planners_copies_and_the_report(tmp_path):
+    path = tmp_path / "push.json"
+    assert main(["run", "mppi_gym/PandaPush-v0", "--episodes", "1", "--samples", "16",
+                 "--env-kwarg", "max_episode_steps=3", "--planner-option", "substeps=1",
+                 "--engine", "mujoco", "--json", str(path)]) == 0
+    report = json.loads(path.read_text())
+    assert report["planner_model"] == {"options": {"iterations": 10, "ls_iterations": 10},
+                                       "compiler": {"fusestatic": True}, "substeps": 1}
 
 
 def test_point_nav_runs_give_the_committed_results(tmp_path):

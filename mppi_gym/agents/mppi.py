@@ -47,8 +47,6 @@ __all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "discounte
            "planner_variants", "rollout_diverged", "time_shift", "update_beta"]
 
 
-# --------------------------------------------------------------------------- the agent
-
 # What the jitted update returns (see MPPIAgent._update_fn); "host" is what act reads.
 UPDATE_OUTPUTS = ("host", "next_controls", "next_beta", "costs", "weights")
 
@@ -136,12 +134,14 @@ def planner_variants(task: Task, config: MPPIConfig, varies_meshes: bool = True
                      ) -> tuple[list[mujoco.MjModel], Randomization]:
     """The planner's ``config.num_variants`` model copies of ``task`` and the ranges they were
     drawn from: the task's planner spec, randomization (for an engine that can or cannot vary
-    meshes) and the MjOption fields of its planner settings."""
+    meshes), the MjOption fields and time step (``task.planner_substeps``) of its planner."""
     randomization = task.planner_randomization(varies_meshes)
     variants = make_variants(task.planner_spec(), randomization, config.num_variants,
                              config.seed)
     for variant in variants:
         apply_options(variant, task.planner.options)
+        if task.planner_substeps != task.substeps:
+            variant.opt.timestep = task.control_dt / task.planner_substeps
     return variants, randomization
 
 
@@ -196,7 +196,7 @@ class MPPIAgent:
                                                              engine_cls.varies_meshes)
         model = self.variants[0]
         self.engine: Engine = engine_cls(self.variants, cfg.num_samples, cfg.horizon,
-                                         task.substeps, settings)
+                                         task.planner_substeps, settings)
         self.nu = model.nu
         limited = model.actuator_ctrllimited.astype(bool)
         self.low = jnp.asarray(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf))

@@ -178,6 +178,8 @@ def add_serve_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
                        help="the planner's seed (and the warm-up episode's)")
     serve.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
     serve.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE")
+    serve.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
+                          help="a PlannerSettings field over the task's, e.g. substeps=1")
     serve.add_argument("--max-message-bytes", type=positive_int, default=1 << 20,
                        help="longer requests get a too_large error reply")
     serve.add_argument("--idle-reset", type=_positive_float, default=1.0, metavar="S",

@@ -8,7 +8,7 @@ from typing import Any
 
 import mujoco
 
-from mppi_gym.settings.checks import settings
+from mppi_gym.settings.checks import positive_or_none, settings
 from mppi_gym.settings.engines import ENGINE_SETTINGS, MjxSettings, MujocoSettings, WarpSettings
 
 
@@ -30,6 +30,11 @@ class PlannerSettings:
         compiler: MjSpec compiler fields for the planner's copies only, e.g. ``{"fusestatic":
             True}``: joint-less bodies merged into their parents, the same dynamics with fewer
             kinematic-tree levels (each level is a GPU kernel launch).
+        substeps: physics steps per control step in the planner's copies, whose time step
+            becomes the control step / substeps; None: the task's own (the world's). Fewer
+            steps are cheaper and coarser: e.g. 1 for a planner that must keep a real-time
+            rate on a small CPU (contacts get softer where the solver's time constant is
+            under two time steps).
         mujoco, mjx, warp: each engine's settings for this task's planner.
     """
 
@@ -38,8 +43,13 @@ class PlannerSettings:
     mujoco: MujocoSettings = dataclasses.field(default_factory=MujocoSettings)
     mjx: MjxSettings = dataclasses.field(default_factory=MjxSettings)
     warp: WarpSettings = dataclasses.field(default_factory=WarpSettings)
+    substeps: int | None = None
 
     def __post_init__(self) -> None:
+        positive_or_none("PlannerSettings", "substeps", self.substeps)
+        if self.substeps is not None and "timestep" in self.options:
+            raise ValueError("PlannerSettings: set substeps or options['timestep'], not both "
+                             "(substeps sets the planner's time step to control step / substeps)")
         for what, given, valid in (("options", self.options, _option_fields()),
                                    ("compiler", self.compiler, _compiler_fields())):
             unknown = sorted(set(given) - set(valid))

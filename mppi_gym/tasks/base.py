@@ -184,6 +184,12 @@ class Task(abc.ABC):
         except ValueError as err:
             raise ValueError(f"task model {path} is not valid MJCF: {err}") from err
 
+    @property
+    def planner_substeps(self) -> int:
+        """Physics steps per control step in the planner's copies (``planner.substeps``, or
+        the world's :attr:`substeps`)."""
+        return self.planner.substeps or self.substeps
+
     def planner_spec(self) -> mujoco.MjSpec:
         """:meth:`spec` with the planner's compiler fields applied: its copies' source."""
         spec = self.spec()

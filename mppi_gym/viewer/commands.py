@@ -54,6 +54,8 @@ def add_view_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
                       help="episode i uses seed + i")
     view.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
     view.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE")
+    view.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
+                         help="a PlannerSettings field over the task's, e.g. substeps=1")
     view.add_argument("--host", default="127.0.0.1",
                       help="where to serve the page (default 127.0.0.1; 0.0.0.0: every "
                            "interface)")
