@@ -19,6 +19,9 @@ declare -A seeds=([box]=2000 [sphere]=1000 [diff]=2000 [pick]=1000)
 declare -A names=([box]=omni_push_box [sphere]=omni_push_sphere [diff]=diff_drive_push_box
                  [pick]=mobile_pick_place)
 mkdir -p "$out"
+# Every run is its own JAX process on the one GPU (the MPPI update): none may take JAX's default
+# 75 % of the GPU's memory up front, or the second process fails to start.
+export XLA_PYTHON_CLIENT_PREALLOCATE=${XLA_PYTHON_CLIENT_PREALLOCATE:-false}
 # One short box episode first builds MuJoCo Warp's kernels (~2 min, cached for the machine's
 # life), so that the parallel runs do not all build the same ones at once.
 if [ "${WARMUP:-1}" != 0 ]; then
