@@ -121,6 +121,8 @@ def bad(fields: dict) -> bytes:
     ((bad({"obs": [0.0] * 5}),), "observation"),
     ((bad({"obs": ["0"] * 23}),), "observation"),
     ((bad({"obs": [None] * 23}),), "observation"),
+    ((bad({"obs": [0.0] * 22 + [True]}),), "observation"),
+    ((bad({"obs": [[0.0] * 23]}),), "observation"),
     ((bad({"obs": [0.0] * 23, "time": "now"}),), "field"),
     ((bad({"obs": [0.0] * 23, "reset": 1}),), "field"),
     ((bad({"obs": [0.0] * 23}).replace(b"0.0]", b"Infinity]"),), "observation"),
@@ -135,6 +137,13 @@ def test_a_bad_message_gets_its_error_and_the_next_client_is_served(server, obs,
     assert reply is not None and reply["type"] == "error" and reply["code"] == code, reply
     assert reply["schema"] == SCHEMA and reply["version"] == VERSION and reply["message"]
     assert served(server.address, obs)
+
+
+def test_non_finite_numbers_are_sent_as_null():
+    text = encode(message("plan", 1, plan=np.array([[1.0, np.nan]]),
+                          diagnostics={"min_cost": float("inf"), "ess": 2.0}))
+    assert json.loads(text) == {**message("plan", 1), "plan": [[1.0, None]],
+                                "diagnostics": {"min_cost": None, "ess": 2.0}}
 
 
 def test_an_error_reply_raises_in_the_client(server):
