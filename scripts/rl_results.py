@@ -124,13 +124,27 @@ def attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
+def stopped(root: Path) -> list[tuple[str, list[str]]]:
+    """The stopped attempts under ``root/stopped``: each log's name and one line of it (why and
+    where it was stopped, from the ``#`` header under the command, and its last curve point)."""
+    out = []
+    for log in sorted(root.glob("stopped/*.log")):
+        lines = log.read_text().splitlines()
+        head = [line[1:].strip() for line in lines[:5] if line.startswith("#")]
+        points = [" ".join(line.split()) for line in lines
+                  if " steps " in line and "success" in line]
+        note = " ".join(head[1:]) if len(head) > 1 else "its command is in benchmarks/NOTES.md"
+        out.append((log.name, [note + (f"; last curve point: {points[-1]}" if points else "")]))
+    return out
+
+
 def curve_points(curve: list[dict[str, Any]]) -> list[CurvePoint]:
     fields = CurvePoint.__dataclass_fields__
     return [CurvePoint(**{k: p.get(k, math.nan) for k in fields}) for p in curve]
 
 
 def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[str, Any]]],
-             dates: dict[str, str]) -> str:
+             dates: dict[str, str], halted: list[tuple[str, list[str]]] = ()) -> str:
     lines = ["# MPPI against RL baselines on the same ids and seeds", "",
              "Written by `python scripts/rl_results.py benchmarks/rl` from the runs' own JSON "
              "(see its docstring); do not edit by hand. Every agent of a task ran the same "
@@ -179,6 +193,11 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
                          f"| {a['best_steps']:,} | {a['successes']}/{a['episodes']} | "
                          f"{a['last_successes']}/{a['episodes']} |")
     lines.append("")
+    if halted:
+        lines += ["Stopped before their end (no evaluation on seeds 0-99; each log holds its "
+                  "command and learning curve, `stopped/<log>`):", ""]
+        lines += [f"- `{name}`: {' '.join(text)}" for name, text in halted]
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -205,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     for env_id, runs in tried.items():
         plot_curve({a["run"]: curve_points(a["curve"]) for a in runs},
                    root / TASKS[env_id] / "curves.png", title=f"{env_id}: SB3 learning curves")
-    (root / "RESULTS.md").write_text(markdown(tasks, tried, dates))
+    (root / "RESULTS.md").write_text(markdown(tasks, tried, dates, stopped(root)))
     (root / "results.json").write_text(json.dumps({"tasks": tasks, "attempts": {
         k: [{kk: vv for kk, vv in a.items() if kk != "curve"} for a in v]
         for k, v in tried.items()}}, indent=1) + "\n")
