@@ -37,6 +37,7 @@ from mppi_gym.agents.brax_ppo import (
 )
 from mppi_gym.agents.loading import load_agent, parse_agent_spec
 from mppi_gym.agents.sb3_features import feature_map
+from mppi_gym.tasks.rewards import GoalRewardWeights
 
 POINT_NAV, PANDA_REACH = "mppi_gym/PointNav-v0", "mppi_gym/PandaReach-v0"
 # PointNav seed 1: driving straight at the goal reaches it (step 57) without touching an
@@ -148,6 +149,9 @@ def test_bad_options_are_named():
         TaskBraxEnv(POINT_NAV, layouts=1, features="reach")
     with pytest.raises(ValueError, match="pass reward to TaskBraxEnv itself"):
         TaskBraxEnv(POINT_NAV, {"reward": "shaped"}, layouts=1)
+    with pytest.raises(ValueError, match=r"clearance term .* has no JAX version"):
+        TaskBraxEnv(POINT_NAV, layouts=1, reward="shaped",
+                    reward_weights=GoalRewardWeights(clearance=1.0))
 
 
 def test_checkpoint_records_reward_and_features_and_eval_applies_the_map(tmp_path):

@@ -29,7 +29,12 @@ from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
 from mppi_gym.tasks.panda_reach import EE_SITE
-from mppi_gym.tasks.rewards import GoalRewardWeights, PushRewardWeights, goal_reward_terms
+from mppi_gym.tasks.rewards import (
+    GoalReward,
+    GoalRewardWeights,
+    PushRewardWeights,
+    goal_reward_terms,
+)
 
 NAV = "mppi_gym/PointNav-v0"
 REACH = "mppi_gym/PandaReach-v0"
@@ -70,7 +75,8 @@ def test_goal_reward_terms():
     toward = goal_reward_terms(1.0, 0.8, terminated=False, success=False, contact=False,
                                effort=0.25, weights=w)
     assert toward == pytest.approx({"progress": 10 * (0.9 * -0.8 + 1.0), "success": 0.0,
-                                    "contact": 0.0, "effort": -0.125, "time": -0.1})
+                                    "contact": 0.0, "clearance": 0.0, "effort": -0.125,
+                                    "time": -0.1})
     away = goal_reward_terms(1.0, 1.2, terminated=False, success=False, contact=True,
                              effort=0.0, weights=w)
     assert away["progress"] < 0 and away["contact"] == -2.0
@@ -78,11 +84,43 @@ def test_goal_reward_terms():
     done = goal_reward_terms(0.12, 0.05, terminated=True, success=True, contact=False,
                              effort=0.0, weights=w)
     assert done == pytest.approx({"progress": 1.2, "success": 5.0, "contact": 0.0,
-                                  "effort": 0.0, "time": -0.1})
+                                  "clearance": 0.0, "effort": 0.0, "time": -0.1})
     # Goal reached after a contact: terminal, but no bonus.
     denied = goal_reward_terms(0.12, 0.05, terminated=True, success=False, contact=False,
                                effort=0.0, weights=w)
     assert denied["success"] == 0.0
+
+
+def test_the_clearance_term_grows_from_the_margin_inward():
+    w = GoalRewardWeights(clearance=2.0, clearance_margin=0.05)
+
+    def term(d):
+        return goal_reward_terms(1.0, 1.0, terminated=False, success=False, contact=False,
+                                 effort=0.0, weights=w, clearance=d)["clearance"]
+
+    assert term(0.2) == 0.0 and term(0.05) == 0.0 and term(np.inf) == 0.0
+    assert term(0.02) == pytest.approx(-2.0 * 0.6) and term(0.0) == pytest.approx(-2.0)
+    assert term(-0.01) == pytest.approx(-2.0 * 1.2)  # inside the obstacle: more
+    assert goal_reward_terms(1.0, 1.0, terminated=False, success=False, contact=False,
+                             effort=0.0, weights=GoalRewardWeights(),
+                             clearance=0.0)["clearance"] == 0.0  # off by default
+
+
+def test_panda_reach_pays_the_clearance_term_from_the_arms_distance():
+    far = GoalRewardWeights(progress=20.0, clearance=1.0, clearance_margin=10.0)
+    env = gym.make(REACH, reward="shaped", reward_weights=far)
+    env.reset(seed=3)
+    model, data = env.unwrapped.model, env.unwrapped.data
+    distance = env.unwrapped.task.clearance(model, distmax=10.0)
+    for _ in range(3):
+        _, _, _, _, info = env.step(env.action_space.sample() * 0.2)
+        # A 10 m margin: every step pays -(1 - d / 10) for the arm's distance d after it.
+        assert info["reward_clearance"] == pytest.approx(-(1.0 - distance(data) / 10.0))
+        assert -1.0 < info["reward_clearance"] < -0.9
+    with pytest.raises(ValueError, match=r"clearance weight 1\.0 given, but this task's shaped "
+                                         "reward has no obstacle distance"):
+        GoalReward(far, 1.0, np.ones(2))
+    env.close()
 
 
 def _restart_at(env, qpos, goal):

@@ -198,6 +198,10 @@ class TaskBraxEnv(envs_base.Env):
         if reward == "shaped" and self._goal is None:
             raise ValueError(f"{env_id}: the shaped reward of {type(task).__name__} has no JAX "
                              "version in TaskBraxEnv; use reward='cost'")
+        if getattr(self.reward_weights, "clearance", 0.0):
+            raise ValueError(f"{env_id}: the shaped reward's clearance term (weight "
+                             f"{self.reward_weights.clearance}) has no JAX version in "
+                             "TaskBraxEnv; set clearance=0 (SB3 trains with it)")
         self.features = features
         self.feature_map: FeatureMap | None = None
         self._hand: int | None = None

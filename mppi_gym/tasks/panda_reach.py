@@ -14,13 +14,15 @@ step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distanc
 [m] (reaches are 0.25-0.8 m, so the progress of a whole reach is about the success bonus),
 ``+10`` on success, ``-2`` on every step an obstacle touches the arm, ``-0.01 mean((qdot_cmd /
 qdot_max)^2)`` over the joint-velocity commands and ``-0.05`` per step; ``gamma`` = 0.99
-unless ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's.
+unless ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's. A clearance weight
+(``GoalRewardWeights(clearance=w, clearance_margin=m)``, off by default) adds ``-w max(0, 1 -
+d / m)`` per step, d the arm's distance to the nearest obstacle [m].
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
 import jax
@@ -213,25 +215,35 @@ class PandaReachTask(Task):
     def show_goal(self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray) -> None:
         data.mocap_pos[0] = goal
 
-    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
-                        episode: Episode) -> EpisodeMetrics:
+    @staticmethod
+    def clearance(model: mujoco.MjModel, distmax: float = 1.0
+                  ) -> Callable[[mujoco.MjData], float]:
+        """The smallest arm-obstacle distance [m] of a world's data (negative: penetration;
+        ``distmax`` where none is nearer)."""
         obstacles = [model.geom(name).id for name in OBSTACLES]
         arm = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
                and (model.geom_contype[g] or model.geom_conaffinity[g])]
-        ee = model.site(EE_SITE).id
 
         def clearance(d: mujoco.MjData) -> float:
-            """Smallest arm-obstacle distance [m] (negative: penetration)."""
-            return float(min(mujoco.mj_geomDistance(model, d, geom, other, 1.0, None)
+            return float(min(mujoco.mj_geomDistance(model, d, geom, other, distmax, None)
                              for geom in obstacles for other in arm))
 
+        return clearance
+
+    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
+                        episode: Episode) -> EpisodeMetrics:
+        ee = model.site(EE_SITE).id
         return ObstacleCourseMetrics(data, episode.goal, self.goal_radius,
                                      position=lambda d: d.site_xpos[ee],
-                                     clearance=clearance, contact_sensors=CONTACT_SENSORS)
+                                     clearance=self.clearance(model),
+                                     contact_sensors=CONTACT_SENSORS)
 
     def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
                       weights: GoalRewardWeights) -> EpisodeReward:
-        """The shaped reward of the module docstring: the end effector to the goal."""
+        """The shaped reward of the module docstring: the end effector to the goal (with
+        the arm's distance to the nearest obstacle for a clearance weight)."""
         ee = model.site(EE_SITE).id
+        # Beyond the margin the term is 0: distances past it need not be computed exactly.
+        near = self.clearance(model, distmax=max(weights.clearance_margin, 1e-6))
         return goal_reward(weights, data, lambda d: d.site_xpos[ee], episode.goal,
-                           self.ctrl_low, self.ctrl_high)
+                           self.ctrl_low, self.ctrl_high, clearance=near)

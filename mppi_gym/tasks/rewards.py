@@ -10,6 +10,9 @@ but an RL agent learns little from it (benchmarks/NOTES.md, "RL baseline"). A ta
               1999; phi of the terminal state is 0, and gamma must be the learner's discount)
     success   w_success once, on the step the task's own success is reached
     contact   -w_contact on every step with an obstacle contact
+    clearance -w_clearance max(0, 1 - d / margin) on every step, d the robot's distance to the
+              nearest obstacle [m] (negative inside it): a penalty for coming near, before any
+              contact; off (w 0) by default, and only where the task gives a distance
     effort    -w_effort mean((a / a_max)^2) over the controls
     time      -w_time on every step: the episode ends at the goal, so lingering costs
 
@@ -56,6 +59,9 @@ class GoalRewardWeights:
         contact: per control step with any obstacle contact.
         effort: per unit of mean((a / a_max)^2).
         time: per control step.
+        clearance: per control step, times ``max(0, 1 - d / clearance_margin)`` (d: the robot's
+            distance to the nearest obstacle [m]); 0: off.
+        clearance_margin: the distance [m] from which the clearance term starts.
         gamma: the discount of the potential; set it to the RL algorithm's gamma.
     """
 
@@ -64,6 +70,8 @@ class GoalRewardWeights:
     contact: float = 2.0
     effort: float = 0.01
     time: float = 0.0
+    clearance: float = 0.0
+    clearance_margin: float = 0.05
     gamma: float = 0.99
 
     def __post_init__(self) -> None:
@@ -72,7 +80,8 @@ class GoalRewardWeights:
 
 def goal_reward_terms(distance_before: float, distance_after: float, *, terminated: bool,
                       success: bool, contact: bool, effort: float,
-                      weights: GoalRewardWeights) -> dict[str, float]:
+                      weights: GoalRewardWeights, clearance: float = math.inf
+                      ) -> dict[str, float]:
     """The shaped reward's terms of one step (their sum is the reward).
 
     Args:
@@ -83,14 +92,19 @@ def goal_reward_terms(distance_before: float, distance_after: float, *, terminat
         contact: an obstacle was touched during this step.
         effort: mean((a / a_max)^2) of the step's action.
         weights: the terms' weights and the potential's discount.
+        clearance: the robot's distance [m] to the nearest obstacle after the step (inf: none
+            known; the clearance term is then 0).
     """
     w = weights
     phi_before = -float(distance_before)
     phi_after = 0.0 if terminated else -float(distance_after)
+    near = (max(0.0, 1.0 - float(clearance) / w.clearance_margin)
+            if w.clearance and w.clearance_margin > 0 else 0.0)
     return {
         "progress": w.progress * (w.gamma * phi_after - phi_before),
         "success": w.success * float(bool(success)),
         "contact": -w.contact * float(bool(contact)),
+        "clearance": -w.clearance * near,
         "effort": -w.effort * float(effort),
         "time": -w.time,
     }
@@ -117,10 +131,17 @@ class GoalReward(EpisodeReward):
         weights: the reward's weights.
         distance: the tracked point's distance [m] to the goal at the episode's start.
         ctrl_scale: (nu,) the largest magnitude of each control (effort is relative to it).
+        clearance: the robot's distance [m] to the nearest obstacle in the world's data; None
+            where the task has none (then a clearance weight is refused).
     """
 
     def __init__(self, weights: GoalRewardWeights, distance: float,
-                 ctrl_scale: np.ndarray) -> None:
+                 ctrl_scale: np.ndarray,
+                 clearance: Callable[[mujoco.MjData], float] | None = None) -> None:
+        if weights.clearance and clearance is None:
+            raise ValueError(f"clearance weight {weights.clearance} given, but this task's "
+                             "shaped reward has no obstacle distance; set clearance=0")
+        self.clearance = clearance
         self.weights = weights
         self.distance = float(distance)
         scale = np.asarray(ctrl_scale, dtype=float)
@@ -136,19 +157,23 @@ class GoalReward(EpisodeReward):
             self.distance, distance, terminated=bool(info.get("goal_reached",
                                                               info["is_success"])),
             success=bool(info["is_success"]), contact=count > self.contact_count,
-            effort=effort, weights=self.weights)
+            effort=effort, weights=self.weights,
+            clearance=(self.clearance(data) if self.weights.clearance and self.clearance
+                       else math.inf))
         self.distance, self.contact_count = distance, count
         return terms
 
 
 def goal_reward(weights: GoalRewardWeights, data: mujoco.MjData,
                 position: Callable[[mujoco.MjData], np.ndarray], goal: np.ndarray,
-                ctrl_low: np.ndarray, ctrl_high: np.ndarray) -> GoalReward:
+                ctrl_low: np.ndarray, ctrl_high: np.ndarray,
+                clearance: Callable[[mujoco.MjData], float] | None = None) -> GoalReward:
     """A :class:`GoalReward` for an episode starting at ``data``, tracking ``position(data)``
-    to ``goal``, with effort relative to the control range."""
+    to ``goal``, with effort relative to the control range (and ``clearance``, the robot's
+    distance to the nearest obstacle, for the clearance term)."""
     distance = float(np.linalg.norm(np.asarray(position(data), dtype=float) - goal))
     scale = np.maximum(np.abs(ctrl_low), np.abs(ctrl_high))
-    return GoalReward(weights, distance, scale)
+    return GoalReward(weights, distance, scale, clearance)
 
 
 @dataclasses.dataclass(frozen=True)
