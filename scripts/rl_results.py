@@ -38,10 +38,15 @@ def stat(values: list[Any], digits: int = 2) -> str:
 
 
 def reward_text(training: dict[str, Any]) -> str:
-    """The training reward, with the shaped reward's potential discount."""
+    """The training reward, with the shaped reward's potential discount (and its clearance
+    term where one was on)."""
     weights = (training.get("env_kwargs") or {}).get("reward_weights")
     reward = str(training.get("reward"))
-    return f"{reward} (potential γ {weights['gamma']:g})" if weights else reward
+    if not weights:
+        return reward
+    extra = (f", clearance {weights['clearance']:g} within {weights['clearance_margin']:g} m"
+             if weights.get("clearance") else "")
+    return f"{reward} (potential γ {weights['gamma']:g}{extra})"
 
 
 def training_of(agent: dict[str, Any]) -> dict[str, Any]:
