@@ -29,6 +29,7 @@ from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
 from mppi_gym.tasks.panda_reach import EE_SITE
+from mppi_gym.tasks.point_nav import ROBOT_RADIUS
 from mppi_gym.tasks.rewards import (
     GoalReward,
     GoalRewardWeights,
@@ -120,6 +121,21 @@ def test_panda_reach_pays_the_clearance_term_from_the_arms_distance():
     with pytest.raises(ValueError, match=r"clearance weight 1\.0 given, but this task's shaped "
                                          "reward has no obstacle distance"):
         GoalReward(far, 1.0, np.ones(2))
+    env.close()
+
+
+def test_point_nav_pays_the_clearance_term_from_the_robots_gap_to_the_obstacles():
+    w = GoalRewardWeights(progress=10.0, clearance=2.0, clearance_margin=10.0)
+    env = gym.make(NAV, reward="shaped", reward_weights=w)
+    obs, _ = env.reset(seed=5)
+    obstacles = obs[-15:].reshape(5, 3)  # x, y, radius of each obstacle
+    for _ in range(3):
+        obs, _, _, _, info = env.step(env.action_space.sample())
+        gap = (np.linalg.norm(obstacles[:, :2] - obs[:2], axis=1) - obstacles[:, 2]
+               - ROBOT_RADIUS).min()
+        # A 10 m margin keeps every course inside it: each step pays -2 (1 - gap / 10).
+        assert info["reward_clearance"] == pytest.approx(-2.0 * (1.0 - gap / 10.0))
+        assert -2.0 < info["reward_clearance"] < -1.5
     env.close()
 
 

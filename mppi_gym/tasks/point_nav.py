@@ -13,13 +13,15 @@ step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to th
 ``+10`` on success, ``-2`` on every step touching an obstacle, ``-0.01 mean((a / 1.5)^2)``
 (which also keeps the yaw, which the task ignores, from spinning) and ``-0.05`` per step (the
 potential's discount alone would pay a robot for staying far away); ``gamma`` = 0.99 unless
-``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's.
+``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's. A clearance weight
+(``GoalRewardWeights(clearance=w, clearance_margin=m)``, off by default) adds ``-w max(0, 1 -
+d / m)`` per step, d the robot's gap to the nearest obstacle.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
 import jax
@@ -135,8 +137,10 @@ class PointNavTask(Task):
     def show_goal(self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray) -> None:
         model.site("goal").pos[:2] = goal
 
-    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
-                        episode: Episode) -> EpisodeMetrics:
+    @staticmethod
+    def clearance(episode: Episode) -> Callable[[mujoco.MjData], float]:
+        """The robot's distance [m] to the nearest obstacle of ``episode`` (negative: inside
+        one), from the world's data; shared by the metrics and the shaped reward."""
         obstacles = episode.scene.reshape(NUM_OBSTACLES, 3)
 
         def clearance(d: mujoco.MjData) -> float:
@@ -144,12 +148,18 @@ class PointNavTask(Task):
                     - obstacles[:, 2] - ROBOT_RADIUS)
             return float(gaps.min())
 
+        return clearance
+
+    def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
+                        episode: Episode) -> EpisodeMetrics:
         return ObstacleCourseMetrics(data, episode.goal, self.goal_radius,
-                                     position=lambda d: d.qpos[:2], clearance=clearance,
+                                     position=lambda d: d.qpos[:2],
+                                     clearance=self.clearance(episode),
                                      contact_sensors=CONTACT_SENSORS)
 
     def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
                       weights: GoalRewardWeights) -> EpisodeReward:
-        """The shaped reward of the module docstring: the robot's xy to the goal."""
+        """The shaped reward of the module docstring: the robot's xy to the goal (with its
+        distance to the nearest obstacle for a clearance weight)."""
         return goal_reward(weights, data, lambda d: d.qpos[:2], episode.goal,
-                           self.ctrl_low, self.ctrl_high)
+                           self.ctrl_low, self.ctrl_high, clearance=self.clearance(episode))
