@@ -152,6 +152,9 @@ def test_bad_options_are_named():
     with pytest.raises(ValueError, match=r"clearance term .* has no JAX version"):
         TaskBraxEnv(POINT_NAV, layouts=1, reward="shaped",
                     reward_weights=GoalRewardWeights(clearance=1.0))
+    with pytest.raises(ValueError, match=r"feature map 'push' has no JAX version in "
+                                         r"TaskBraxEnv \(those with one: point_nav, reach\)"):
+        TaskBraxEnv("mppi_gym/PandaPush-v0", layouts=1, features="push")
 
 
 def test_checkpoint_records_reward_and_features_and_eval_applies_the_map(tmp_path):

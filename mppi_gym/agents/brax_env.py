@@ -207,6 +207,10 @@ class TaskBraxEnv(envs_base.Env):
         self._hand: int | None = None
         if features is not None:
             self.feature_map = feature_map(features, task)  # ValueError: unknown or not this task's
+            if features not in _JAX_FEATURES:
+                raise ValueError(f"{env_id}: feature map {features!r} has no JAX version in "
+                                 f"TaskBraxEnv (those with one: {', '.join(_JAX_FEATURES)}); "
+                                 "use features=None (SB3 trains with it)")
             self._features, hand_site = _JAX_FEATURES[features]
             if hand_site is not None:
                 self._hand = world.model.site(hand_site()).id
