@@ -159,6 +159,24 @@ def test_all_nan_rollouts_brake_and_warn():
     assert agent.last.num_finite == 0
 
 
+def test_samples_a_rollout_budget_leaves_out_get_zero_weight():
+    full = MPPIAgent(PusherReach(), engine="mujoco")
+    full.act(obs_for(full.task))
+    assert full.last.num_rolled == 16
+    # A budget no slice can meet: one thread rolls out the first of 4 slices (samples 0-3).
+    short = MPPIAgent(PusherReach(), engine="mujoco",
+                      settings=MujocoSettings(budget_ms=1e-6, chunks=4, nthread=1))
+    short.act(obs_for(short.task))
+    last = short.last
+    assert last.num_rolled == 4 and last.num_finite == 4 and last.num_diverged == 0
+    assert np.all(np.isinf(np.asarray(last.costs)[4:]))
+    w = np.asarray(last.weights)
+    assert np.all(w[4:] == 0.0) and w[:4].sum() == pytest.approx(1.0, rel=1e-5)
+    # The samples it did roll out cost what they cost in the full rollout.
+    np.testing.assert_allclose(np.asarray(last.costs)[:4], np.asarray(full.last.costs)[:4],
+                               rtol=1e-6)
+
+
 def test_reproducible_from_the_seed():
     def actions(seed):
         a = MPPIAgent(PusherReach(), dataclasses.replace(PusherReach.default_mppi, seed=seed),

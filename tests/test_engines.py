@@ -60,6 +60,38 @@ def test_each_rollout_uses_its_variant(pusher_spec):
         np.testing.assert_allclose(traj.qpos[k], qpos, atol=1e-12)
 
 
+def test_a_rollout_budget_rolls_out_slices_while_they_fit(pusher_model):
+    controls = pusher_controls(8, T)
+    state = pusher_state(pusher_model)
+    plain = make_engine("mujoco", [pusher_model], 8, T, SUBSTEPS)
+    expected = np.array(plain.rollout(state, controls).qpos)
+    assert plain.rollout(state, controls).rolled is None
+    ample = make_engine("mujoco", [pusher_model], 8, T, SUBSTEPS,
+                        MujocoSettings(budget_ms=1e6, chunks=4))
+    traj = ample.rollout(state, controls)
+    assert traj.rolled.all()
+    np.testing.assert_array_equal(traj.qpos, expected)
+    # No thread's second slice fits a budget its first has used up: each of the two threads
+    # rolls out one slice of two samples.
+    short = make_engine("mujoco", [pusher_model], 8, T, SUBSTEPS,
+                        MujocoSettings(budget_ms=1e-6, chunks=4, nthread=2))
+    # Fresh buffers hold zeros (time 0 where a step's time is due): no divergence either.
+    assert not short.rollout(state, controls[::-1]).diverged.any()
+    traj = short.rollout(state, controls)  # rows 2-7 now hold the reversed controls' states
+    np.testing.assert_array_equal(traj.rolled, [True] * 4 + [False] * 4)
+    np.testing.assert_array_equal(traj.qpos[:4], expected[:4])
+    assert not traj.diverged.any()  # the stale rows are not reported as diverged
+    for engine in (plain, ample, short):
+        engine.close()
+
+
+@pytest.mark.parametrize(("field", "value"), [("budget_ms", 0.0), ("budget_ms", float("nan")),
+                                              ("chunks", 0)])
+def test_bad_rollout_budgets_are_named(field, value):
+    with pytest.raises(ValueError, match=f"MujocoSettings.{field} must be a positive"):
+        MujocoSettings(**{field: value})
+
+
 @pytest.fixture(scope="module")
 def mjx_pair():
     from conftest import PUSHER_XML

@@ -25,7 +25,9 @@ from mppi_gym.realtime import (
     RealtimeSettings,
     summarize_realtime,
 )
+from mppi_gym.realtime.commands import realtime_table
 from mppi_gym.realtime.planners import PlanFollower
+from mppi_gym.settings import MujocoSettings
 
 ID = "mppi_gym/PointNav-v0"
 NU = 3
@@ -231,6 +233,26 @@ def test_mppi_in_real_time(small_agent):
     np.testing.assert_array_equal(plans[-1].plan.actions, plans[-1].plan.raw.plan)
     row = record.summary()
     assert row["steps"] == 20 and "is_success" in row and row["latency_ms"]["count"] >= 1
+
+
+def test_a_budgeted_planner_reports_the_samples_it_rolled_out(capsys):
+    task = mppi_gym.make_task(ID)
+    # A budget no second slice fits: one thread rolls out 4 of 16 samples a plan.
+    agent = MPPIAgent(task, dataclasses.replace(task.mppi, num_samples=16, horizon=6),
+                      engine="mujoco",
+                      settings=MujocoSettings(budget_ms=1e-6, chunks=4, nthread=1))
+    env = world(12)
+    (record,) = RealtimeLoop(env, AgentPlanner(agent), RealtimeSettings(rate_hz=25)).run(
+        episodes=1, seed=3)
+    env.close()
+    agent.close()
+    summary = summarize_realtime([record])
+    assert summary["samples"] == {"num_samples": 16, "median": 4.0, "min": 4,
+                                  "short_fraction": 1.0}
+    assert "samples rolled out  median 4 of 16" in realtime_table(summary)
+    # Without the counts (e.g. an older server over the bridge) there is no such row.
+    record.diagnostics = [{"plan_time_s": 0.01}]
+    assert summarize_realtime([record])["samples"] == {}
 
 
 def test_run_realtime_cli(tmp_path, capsys):

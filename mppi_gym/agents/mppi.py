@@ -35,6 +35,7 @@ from mppi_gym.agents.formulas import (
     time_shift,
     update_beta,
 )
+from mppi_gym.agents.jit import jit_update
 from mppi_gym.agents.sampling import sample_noise
 from mppi_gym.engines import Engine, State, Trajectory, engine_class, resolve_engine
 from mppi_gym.engines.base import apply_options
@@ -45,40 +46,6 @@ from mppi_gym.tasks.base import Task
 __all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "discounted_cost",
            "effective_sample_size", "importance_weights", "jit_update", "perturb",
            "planner_variants", "rollout_diverged", "time_shift", "update_beta"]
-
-
-# What the jitted update returns (see MPPIAgent._update_fn); "host" is what act reads.
-UPDATE_OUTPUTS = ("host", "next_controls", "next_beta", "costs", "weights")
-
-
-def jit_update(fn: Any, device: jax.Device, pinned: bool | None = None,
-               command_buffers: bool = True) -> Any:
-    """``fn`` (returning a dict of :data:`UPDATE_OUTPUTS`) jitted to run on ``device``.
-
-    With ``pinned`` (default: on a GPU that has pinned host memory), the small ``"host"``
-    output is written by the computation itself into pinned host memory, and the rest stays on
-    the device: a separate device-to-host transfer of a dozen floats after the update costs
-    several times the update itself, a few percent of an iteration at ~100 Hz.
-    ``command_buffers=False`` compiles this one function without XLA's CUDA graphs
-    (``xla_gpu_enable_command_buffer``), which XLA must update whenever an input buffer moves.
-    """
-    kinds = {m.kind for m in device.addressable_memories()}
-    if pinned is None:
-        pinned = device.platform == "gpu" and "pinned_host" in kinds
-    # Passed only when set: older JAX releases have no compiler_options argument.
-    options: dict[str, Any] = {} if command_buffers else {
-        "compiler_options": {"xla_gpu_enable_command_buffer": ""}}
-    if not pinned:
-        return jax.jit(fn, **options)
-    if "pinned_host" not in kinds:
-        raise ValueError(f"device {device} has no pinned host memory (memories: "
-                         f"{sorted(kinds)}); pass pinned=False")
-    from jax.sharding import SingleDeviceSharding
-
-    on_device = SingleDeviceSharding(device)
-    to_host = SingleDeviceSharding(device, memory_kind="pinned_host")
-    return jax.jit(fn, out_shardings={name: to_host if name == "host" else on_device
-                                      for name in UPDATE_OUTPUTS}, **options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +65,8 @@ class PlanDiagnostics:
         num_finite: rollouts with a finite cost (the others got weight zero).
         num_diverged: rollouts whose simulation diverged (NaN or huge state, or reset by
             MuJoCo); their cost counts as infinite, so they are among those not finite.
+        num_rolled: rollouts the engine ran (K, unless a time budget left some out: those
+            count as infinite too).
         costs: (K,) rollout costs S.
         weights: (K,) importance weights.
         controls: (K, T, nu) sampled control sequences V.
@@ -115,6 +84,7 @@ class PlanDiagnostics:
     plan_time_s: float
     num_finite: int
     num_diverged: int
+    num_rolled: int
     costs: Any
     weights: Any
     controls: Any
@@ -251,7 +221,10 @@ class MPPIAgent:
         cfg = self.config
         costs = self.task.total_cost(traj, controls, goal)
         diverged = rollout_diverged(traj.qpos, traj.qvel, cfg.state_bound, traj.diverged)
-        rollout_costs = jnp.where(diverged, jnp.inf, discounted_cost(costs, cfg.gamma))
+        rolled = jnp.ones_like(diverged) if traj.rolled is None else traj.rolled
+        diverged = diverged & rolled  # a sample left out holds the buffers' old states
+        rollout_costs = jnp.where(diverged | ~rolled, jnp.inf,
+                                  discounted_cost(costs, cfg.gamma))
         weights, eta = importance_weights(rollout_costs, beta)
         best = jnp.einsum("k,ktu->tu", weights, controls)
         finite = jnp.isfinite(rollout_costs)
@@ -260,11 +233,11 @@ class MPPIAgent:
         plan = jnp.clip(best, self.low, self.high)  # (T, nu) U*; plan[0] == action
         scalars = jnp.stack([
             beta, eta, jnp.min(jnp.where(finite, rollout_costs, jnp.inf)),
-            effective_sample_size(weights), jnp.sum(finite), jnp.sum(diverged),
+            effective_sample_size(weights), jnp.sum(finite), jnp.sum(diverged), jnp.sum(rolled),
         ]).astype(action.dtype)
         return {
-            # (nu + 6 + T nu,): action, beta, eta, min cost, ESS, numbers of finite and
-            # diverged costs, then the plan U* row by row
+            # (nu + 7 + T nu,): action, beta, eta, min cost, ESS, numbers of finite, diverged
+            # and rolled-out samples, then the plan U* row by row
             "host": jnp.concatenate([action, scalars, plan.ravel()]),
             "next_controls": next_controls,
             "next_beta": update_beta(beta, eta, cfg.eta_min, cfg.eta_max),
@@ -312,11 +285,11 @@ class MPPIAgent:
         if timer is not None:
             _mark(timer, "host", t)
         action = host[: self.nu]
-        beta, eta, min_cost, ess, num_finite, num_diverged = host[self.nu:self.nu + 6]
-        plan = host[self.nu + 6:].reshape(self.config.horizon, self.nu)
-        num_finite, num_diverged = int(num_finite), int(num_diverged)
+        beta, eta, min_cost, ess, *counts = host[self.nu:self.nu + 7]
+        plan = host[self.nu + 7:].reshape(self.config.horizon, self.nu)
+        num_finite, num_diverged, num_rolled = map(int, counts)
         if num_finite == 0:
-            if num_diverged == self.config.num_samples:
+            if num_diverged == num_rolled:
                 why = (f"every MPPI rollout diverged (NaN or |state| > state_bound="
                        f"{self.config.state_bound:g}, or MuJoCo reset an unstable simulation) "
                        f"from this state (max |qvel| {np.max(np.abs(parts.qvel)):.3g}); check "
@@ -334,7 +307,7 @@ class MPPIAgent:
         self.last = PlanDiagnostics(
             eta=float(eta), beta=float(beta), min_cost=float(min_cost), ess=float(ess),
             plan_time_s=time.perf_counter() - start, num_finite=num_finite,
-            num_diverged=num_diverged,
+            num_diverged=num_diverged, num_rolled=num_rolled,
             costs=out["costs"], weights=out["weights"], controls=current.controls,
             rollouts=traj, plan=plan,
         )

@@ -61,6 +61,8 @@ class Trajectory:
             whose state or acceleration blows up, after which its state looks calm); None where
             the engine does not flag them. The agent also treats a non-finite or huge state as
             diverged (:func:`mppi_gym.agents.formulas.rollout_diverged`).
+        rolled: (K,) bool, False for samples a time budget left out (their rows hold stale
+            states: the agent gives them weight zero); None: all K were rolled out.
     """
 
     qpos: Array
@@ -68,6 +70,7 @@ class Trajectory:
     sensordata: Array
     layout: SensorLayout = dataclasses.field(metadata={"static": True})
     diverged: Array | None = None
+    rolled: Array | None = None
 
     def sensor(self, name: str) -> Array:
         """(K, T, dim) readings of the sensor called ``name``."""

@@ -6,7 +6,10 @@ compiled variant k mod V, so domain randomization costs nothing extra per step.
 
 from __future__ import annotations
 
+import concurrent.futures
+import itertools
 import os
+import time
 from collections.abc import Sequence
 
 import mujoco
@@ -48,7 +51,18 @@ class MujocoEngine(Engine):
         nstep = self.horizon * self.substeps
         self._state = np.zeros((k, nstep, self._nstate))
         self._sensordata = np.zeros((k, nstep, self.model.nsensordata))
-        self._runner = mj_rollout.Rollout(nthread=self.nthread) if self.nthread > 1 else None
+        self._runner = (mj_rollout.Rollout(nthread=self.nthread)
+                        if self.nthread > 1 and self.settings.budget_ms is None else None)
+        # A time budget needs a look at the clock between slices: the engine's own threads,
+        # each rolling out on its own (a slice through rollout's pool costs a pool-wide
+        # hand-off, ~0.7 ms each on a 2-core VM; benchmarks/NOTES.md).
+        self._workers: list[mj_rollout.Rollout] = []
+        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        if self.settings.budget_ms is not None:
+            self._workers = [mj_rollout.Rollout(nthread=0) for _ in range(self.nthread)]
+            if self.nthread > 1:
+                self._pool = concurrent.futures.ThreadPoolExecutor(self.nthread - 1)
+            self._x0 = np.zeros((k, self._nstate))
         # State vector layout of mjSTATE_FULLPHYSICS: time, qpos, qvel, act, ...
         self._qpos = slice(1, 1 + self.model.nq)
         self._qvel = slice(1 + self.model.nq, 1 + self.model.nq + self.model.nv)
@@ -83,29 +97,83 @@ class MujocoEngine(Engine):
         u = np.asarray(controls, dtype=np.float64)
         if self.substeps > 1:
             u = np.repeat(u, self.substeps, axis=1)
-        kwargs = dict(
-            initial_state=x0,
-            control=np.ascontiguousarray(u),
-            state=self._state,
-            sensordata=self._sensordata,
-            skip_checks=False,
-        )
-        if self._runner is not None:
-            self._runner.rollout(self._models, self._datas, **kwargs)
+        u = np.ascontiguousarray(u)
+        budget = self.settings.budget_ms
+        rolled = None
+        if budget is None:
+            self._roll(0, self.num_samples, x0, u)
         else:
-            mj_rollout.rollout(self._models, self._datas[0], **kwargs)
+            rolled = self._roll_within(budget * 1e-3, x0, u)
         # Keep the last physics step of each control step. Views, not copies: like every
         # engine's, the result lives in buffers the next rollout overwrites.
         idx = slice(self.substeps - 1, None, self.substeps)
         states = self._state[:, idx]
         reset = np.abs(self._state[:, :, 0] - self._times) > self._time_tolerance
+        if rolled is not None:
+            reset &= rolled[:, None]  # rows left out hold another rollout's times
         return Trajectory(
             qpos=states[..., self._qpos],
             qvel=states[..., self._qvel],
             sensordata=self._sensordata[:, idx],
             layout=self.layout,
             diverged=reset.any(axis=1),
+            rolled=rolled,
         )
+
+    def _roll(self, start: int, stop: int, x0: np.ndarray, u: np.ndarray) -> None:
+        """Roll out samples start..stop-1 into their rows of the output buffers."""
+        kwargs = dict(
+            initial_state=x0,
+            control=u[start:stop],
+            # Row slices of C-ordered buffers are contiguous views: rollout writes into them.
+            state=self._state[start:stop],
+            sensordata=self._sensordata[start:stop],
+            skip_checks=False,
+        )
+        models = self._models[start:stop]
+        if self._runner is not None:
+            self._runner.rollout(models, self._datas, **kwargs)
+        else:
+            mj_rollout.rollout(models, self._datas[0], **kwargs)
+
+    def _roll_within(self, budget_s: float, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Roll out the samples slice by slice, in order, on the engine's threads; a thread
+        takes the next slice while, at its own pace so far, it would end within
+        ``budget_s`` (its first slice always runs). (K,) bool: the samples rolled out, the
+        left-out ones a tail of the sample order."""
+        k = self.num_samples
+        bounds = np.linspace(0, k, min(self.settings.chunks, k) + 1).astype(int)
+        rolled = np.zeros(k, dtype=bool)
+        np.copyto(self._x0, x0)  # no singleton expansion without rollout's checks
+        deadline = time.perf_counter() + budget_s
+        nstep = self.horizon * self.substeps
+        slices = itertools.count()  # next() is atomic: each slice goes to one thread
+
+        def work(worker: int) -> None:
+            runner, data = self._workers[worker], [self._datas[worker]]
+            began, done = time.perf_counter(), 0
+            while True:
+                now = time.perf_counter()
+                if done and now + (now - began) / done > deadline:
+                    return
+                j = next(slices)
+                if j >= len(bounds) - 1:
+                    return
+                a, b = bounds[j], bounds[j + 1]
+                # The shapes are the engine's own buffers', checked when it was built.
+                runner.rollout(self._models[a:b], data, initial_state=self._x0[a:b],
+                               control=u[a:b], state=self._state[a:b],
+                               sensordata=self._sensordata[a:b], nstep=nstep,
+                               skip_checks=True)
+                rolled[a:b] = True
+                done += 1
+
+        others = [self._pool.submit(work, w) for w in range(1, self.nthread)] \
+            if self._pool is not None else []
+        work(0)
+        for future in others:
+            future.result()
+        return rolled
 
     def set_fields(self, edits: FieldEdits) -> None:
         for m in self.variants:
@@ -115,3 +183,9 @@ class MujocoEngine(Engine):
         if self._runner is not None:
             self._runner.close()
             self._runner = None
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        for worker in self._workers:
+            worker.close()
+        self._workers = []

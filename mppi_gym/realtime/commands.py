@@ -78,6 +78,12 @@ def realtime_table(summary: dict[str, Any]) -> str:
         ("obs->plan [ms]", f"median {plan_lat['median']:.1f}, p99 {plan_lat['p99']:.1f}"),
         ("act [ms]", f"median {act['median']:.1f}, p99 {act['p99']:.1f}"),
     ]
+    samples = summary.get("samples") or {}
+    if samples and samples["short_fraction"] > 0:
+        rows.append(("samples rolled out", f"median {samples['median']:g} of "
+                     f"{samples['num_samples']}, least {samples['min']}; "
+                     f"{100 * samples['short_fraction']:.1f} % of plans short "
+                     "(the engine's time budget)"))
     for key in ("time_to_goal", "final_cost", "time"):
         if key in summary["metrics"] and not math.isnan(summary["metrics"][key]):
             rows.append((key, f"{summary['metrics'][key]:.4g} (mean)"))

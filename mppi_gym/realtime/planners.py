@@ -28,7 +28,8 @@ class Plan:
         actions: (T, nu) ``actions[i]`` is for control step i after the observation (the
             agent's U*; ``actions[0]`` is what ``act`` returned).
         diagnostics: scalars of the plan (``plan_time_s``, ``min_cost``, ``ess``, ``beta``,
-            ``eta``, ``num_finite``, ``num_diverged``; over the bridge also the server's times).
+            ``eta``, ``num_finite``, ``num_diverged``, ``num_rolled`` of ``num_samples``;
+            over the bridge also the server's times).
         raw: the agent's :class:`~mppi_gym.agents.PlanDiagnostics` for a planner in this
             process (costs, weights, sampled controls, rollouts; valid until the next plan),
             None over the bridge.
@@ -70,7 +71,8 @@ def plan_diagnostics(last: Any) -> dict[str, float]:
     (an infinite or NaN ``min_cost``, when no rollout had a finite cost, stays a float)."""
     return {"plan_time_s": float(last.plan_time_s), "min_cost": float(last.min_cost),
             "ess": float(last.ess), "beta": float(last.beta), "eta": float(last.eta),
-            "num_finite": int(last.num_finite), "num_diverged": int(last.num_diverged)}
+            "num_finite": int(last.num_finite), "num_diverged": int(last.num_diverged),
+            "num_rolled": int(last.num_rolled), "num_samples": int(np.size(last.costs))}
 
 
 class AgentPlanner:

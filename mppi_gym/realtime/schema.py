@@ -21,7 +21,8 @@ Requests (client -> server):
     that starts at ``time + i * dt`` (``plan[0] == action``); ``time`` and ``dt``; ``reset``
     (whether the warm start was forgotten first: asked for, another client, or a pause longer
     than ``idle_reset_s``); ``diagnostics``: ``plan_time_s``, ``min_cost``, ``ess``,
-    ``beta``, ``eta``, ``num_finite``, ``num_diverged``, ``server_s`` (request received to
+    ``beta``, ``eta``, ``num_finite``, ``num_diverged``, ``num_rolled`` of ``num_samples``
+    (fewer where the engine's time budget left some out), ``server_s`` (request received to
     reply sent), ``superseded`` (older requests of this client dropped for this one).
 ``reset``
     ``{}`` -> ``{}``: forget the warm start now.

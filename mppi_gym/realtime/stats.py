@@ -155,5 +155,18 @@ def summarize_realtime(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "latency_ms": percentiles_ms([x for r in records for x in r.latency_s]),
         "plan_latency_ms": percentiles_ms([x for r in records for x in r.plan_latency_s]),
         "act_ms": percentiles_ms([x for r in records for x in r.act_s]),
+        "samples": _samples_rolled([d for r in records for d in r.diagnostics]),
         "metrics": metrics,
     }
+
+
+def _samples_rolled(diagnostics: Sequence[Mapping[str, float]]) -> dict[str, Any]:
+    """How many of the K samples the plans rolled out (an engine's time budget may leave some
+    out): K, the median and least number, and the fraction of plans short of K; empty where
+    the planner does not report them (e.g. an older bridge server)."""
+    rolled = [d["num_rolled"] for d in diagnostics if "num_rolled" in d and "num_samples" in d]
+    if not rolled:
+        return {}
+    k = max(int(d["num_samples"]) for d in diagnostics if "num_samples" in d)
+    return {"num_samples": k, "median": float(np.median(rolled)), "min": int(min(rolled)),
+            "short_fraction": float(np.mean([r < k for r in rolled]))}

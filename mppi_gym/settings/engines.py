@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from mppi_gym.settings.checks import positive_or_none, settings
@@ -13,12 +14,29 @@ class MujocoSettings:
 
     Attributes:
         nthread: worker threads; None: one per CPU core.
+        budget_ms: a wall-clock budget [ms] for one rollout of the K samples, for a planner
+            that must keep a rate: the engine's threads take slices of the samples in order,
+            each its next slice only while that would end within the budget at its pace so
+            far; the samples left out (a tail of the order) get weight zero. Each thread's
+            first slice always runs. None: all K, always. With a budget a plan depends on the
+            machine's speed, so runs are reproducible only without one.
+        chunks: the number of slices of a budgeted rollout (at most K): smaller slices stop
+            closer to the budget.
     """
 
     nthread: int | None = None
+    budget_ms: float | None = None
+    chunks: int = 12
 
     def __post_init__(self) -> None:
         positive_or_none("MujocoSettings", "nthread", self.nthread)
+        if self.budget_ms is not None and not (math.isfinite(self.budget_ms)
+                                               and self.budget_ms > 0):
+            raise ValueError("MujocoSettings.budget_ms must be a positive number of "
+                             f"milliseconds or None, got {self.budget_ms!r}")
+        if self.chunks < 1:
+            raise ValueError(f"MujocoSettings.chunks must be a positive int, got "
+                             f"{self.chunks!r}")
 
 
 @settings
