@@ -25,7 +25,7 @@ from mppi_gym.realtime import (
     RealtimeSettings,
     summarize_realtime,
 )
-from mppi_gym.realtime.commands import realtime_table
+from mppi_gym.realtime.commands import budget_hint, realtime_table
 from mppi_gym.realtime.planners import PlanFollower
 from mppi_gym.settings import MujocoSettings
 
@@ -253,6 +253,17 @@ def test_a_budgeted_planner_reports_the_samples_it_rolled_out(capsys):
     # Without the counts (e.g. an older server over the bridge) there is no such row.
     record.diagnostics = [{"plan_time_s": 0.01}]
     assert summarize_realtime([record])["samples"] == {}
+
+
+def test_a_run_that_misses_deadlines_is_told_of_the_rollout_budget(small_agent):
+    summary = {"planner": {"missed_fraction": 0.05, "rate_hz": 25.0}}
+    assert "--engine-option budget_ms=32 " in budget_hint(summary, small_agent)
+    assert budget_hint({"planner": {"missed_fraction": 0.005, "rate_hz": 25.0}},
+                       small_agent) is None
+    budgeted = MPPIAgent(small_agent.task, small_agent.config, engine="mujoco",
+                         settings=MujocoSettings(budget_ms=30.0))
+    assert budget_hint(summary, budgeted) is None  # it has one already
+    budgeted.close()
 
 
 def test_run_realtime_cli(tmp_path, capsys):

@@ -91,6 +91,20 @@ def realtime_table(summary: dict[str, Any]) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
+def budget_hint(summary: dict[str, Any], agent: Any) -> str | None:
+    """A line for a run that missed more than 1 % of its deadlines on the ``mujoco`` engine
+    without a rollout budget: how to give it one (None otherwise)."""
+    planner = summary["planner"]
+    if (planner["missed_fraction"] <= 0.01 or agent.engine_name != "mujoco"
+            or getattr(agent.engine.settings, "budget_ms", None) is not None):
+        return None
+    period_ms = 1e3 / planner["rate_hz"]
+    return (f"hint: {100 * planner['missed_fraction']:.1f} % of deadlines missed; "
+            f"--engine-option budget_ms={0.8 * period_ms:.0f} keeps each rollout to 80 % of "
+            "the planner's period, with fewer samples where a step is slow (or lower "
+            "--samples)")
+
+
 def run_realtime(args: argparse.Namespace, env: Any, agent: Any,
                  on_loop: Callable[[RealtimeLoop], None] | None = None) -> int:
     """``mppi-gym run ID --realtime``: the episodes in real time, the figures on stdout and
@@ -154,6 +168,9 @@ def run_realtime(args: argparse.Namespace, env: Any, agent: Any,
     print(f"\n{args.id} in real time ({agent.engine_name}, K={agent.config.num_samples}, "
           f"T={agent.config.horizon})")
     print(realtime_table(summary))
+    hint = budget_hint(summary, agent)
+    if hint:
+        print(hint, file=sys.stderr)
     if report is not None:
         report.update(complete=True, load_average_end=list(os.getloadavg()))
         print(f"wrote {args.json}", file=sys.stderr)
