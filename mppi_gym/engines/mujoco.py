@@ -160,7 +160,8 @@ class MujocoEngine(Engine):
                 if j >= len(bounds) - 1:
                     return
                 a, b = bounds[j], bounds[j + 1]
-                # The shapes are the engine's own buffers', checked when it was built.
+                # Without rollout's checks: the buffers are the engine's own and the controls
+                # passed check_inputs, so every shape is already right.
                 runner.rollout(self._models[a:b], data, initial_state=self._x0[a:b],
                                control=u[a:b], state=self._state[a:b],
                                sensordata=self._sensordata[a:b], nstep=nstep,
