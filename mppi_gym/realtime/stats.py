@@ -164,9 +164,10 @@ def _samples_rolled(diagnostics: Sequence[Mapping[str, float]]) -> dict[str, Any
     """How many of the K samples the plans rolled out (an engine's time budget may leave some
     out): K, the median and least number, and the fraction of plans short of K; empty where
     the planner does not report them (e.g. an older bridge server)."""
-    rolled = [d["num_rolled"] for d in diagnostics if "num_rolled" in d and "num_samples" in d]
-    if not rolled:
+    counts = np.array([(d["num_rolled"], d["num_samples"]) for d in diagnostics
+                       if "num_rolled" in d and "num_samples" in d], dtype=float)
+    if not counts.size:
         return {}
-    k = max(int(d["num_samples"]) for d in diagnostics if "num_samples" in d)
-    return {"num_samples": k, "median": float(np.median(rolled)), "min": int(min(rolled)),
-            "short_fraction": float(np.mean([r < k for r in rolled]))}
+    rolled, k = counts[:, 0], int(counts[:, 1].max())
+    return {"num_samples": k, "median": float(np.median(rolled)), "min": int(rolled.min()),
+            "short_fraction": float(np.mean(rolled < k))}
