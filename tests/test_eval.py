@@ -165,8 +165,9 @@ def test_random_policy_is_seeded_per_episode():
 
 
 def test_brax_checkpoint_round_trip_acts_alike(tmp_path):
-    from mppi_gym.agents.brax_ppo import load_policy
-
+    # Skipped, not failed, where the brax extra is not installed (README: `.[dev]` alone).
+    brax_ppo = pytest.importorskip("mppi_gym.agents.brax_ppo")
+    load_policy = brax_ppo.load_policy
     path = brax_checkpoint(tmp_path, 23)
     env = gym.make(ENV)
     obs = env.reset(seed=1)[0]
