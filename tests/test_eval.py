@@ -88,6 +88,9 @@ def sb3_models(tmp_path_factory) -> dict[str, Path]:
 
 
 def brax_checkpoint(folder: Path, obs_size: int) -> Path:
+    # importorskip skips a missing module (ModuleNotFoundError), not the ImportError with
+    # install advice that mppi_gym.agents.brax_ppo raises without brax: ask for brax itself.
+    pytest.importorskip("brax", reason="the brax extra is not installed")
     brax_ppo = pytest.importorskip("mppi_gym.agents.brax_ppo")
     space = gym.make(ENV).action_space
     ckpt = brax_ppo.initial_checkpoint(ENV, obs_size, space.low, space.high, hidden=(8,))
@@ -165,10 +168,9 @@ def test_random_policy_is_seeded_per_episode():
 
 
 def test_brax_checkpoint_round_trip_acts_alike(tmp_path):
-    # Skipped, not failed, where the brax extra is not installed (README: `.[dev]` alone).
-    brax_ppo = pytest.importorskip("mppi_gym.agents.brax_ppo")
-    load_policy = brax_ppo.load_policy
-    path = brax_checkpoint(tmp_path, 23)
+    path = brax_checkpoint(tmp_path, 23)  # skips where brax is not installed
+    from mppi_gym.agents.brax_ppo import load_policy
+
     env = gym.make(ENV)
     obs = env.reset(seed=1)[0]
     loaded = load_agent(parse_agent_spec(f"brax:{path}"), env)
