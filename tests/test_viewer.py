@@ -6,6 +6,7 @@ the page planned for."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import socket
@@ -219,6 +220,9 @@ def test_view_and_run_viewer_refuse_bad_input_before_any_work(capsys, busy_port,
         (["run", ID, "--realtime", "--viewer-port", "0"], "--viewer-port only applies"),
         (["run", ID, "--realtime", "--viewer", "--viewer-port", str(busy_port)], "cannot serve"),
     ]
+    if importlib.util.find_spec("viser") is None:  # .[dev] alone: the viewer extra is named
+        cases = [(a, "pip install -e '.[viewer]'") if str(busy_port) in a else (a, m)
+                 for a, m in cases]
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     for argv, message in cases:
