@@ -326,6 +326,34 @@ def test_feature_maps_are_the_observation_relative_to_the_robot():
     reach.close()
 
 
+def test_reach_links_sees_the_arms_gap_to_each_obstacle():
+    """The arm's gaps are the world's own distances (the nearest is the clearance the metrics
+    and the clearance reward use), nearest first, and follow the obstacles of each observation
+    (one map serves every layout)."""
+    reach = gym.make(REACH)
+    fmap = feature_map("reach_links", reach.unwrapped.task)
+    assert fmap.dim == 61
+    for seed in (0, 3):
+        obs, _ = reach.reset(seed=seed)
+        world = reach.unwrapped
+        f = fmap(obs)
+        np.testing.assert_allclose(f[:21], feature_map("reach", world.task)(obs)[:21])
+        table = f[21:].reshape(5, 8)
+        assert np.all(np.diff(table[:, 4]) >= 0)  # nearest to the arm first
+        clearance = type(world.task).clearance(world.model, distmax=2.0)(world.data)
+        assert table[0, 4] == pytest.approx(clearance, abs=1e-9)
+        obstacles = obs[17:].reshape(5, 4)
+        hand = world.data.site(EE_SITE).xpos
+        # Each row's obstacle: its centre - hand matches one of the observation's obstacles.
+        for row in table:
+            i = np.argmin(np.linalg.norm(obstacles[:, :3] - hand - row[:3], axis=1))
+            np.testing.assert_allclose(row[:3], obstacles[i, :3] - hand, atol=1e-9)
+            # The arm's nearest point lies gap + radius from the centre.
+            assert np.linalg.norm(row[5:8]) == pytest.approx(row[4] + obstacles[i, 3], abs=1e-6)
+            assert row[4] <= row[3] + 1e-9  # the hand is part of the arm
+    reach.close()
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """Each algorithm trained a few hundred steps through :func:`train` (tiny buffers)."""

@@ -15,6 +15,12 @@ world's task), and :class:`~mppi_gym.agents.baselines.SB3Policy` applies it befo
     reach       PandaReach: qpos (7), qvel (7), goal - hand (3), |goal - hand|, hand (3), and
                 per obstacle, nearest to the hand first: centre - hand (3) and the gap to its
                 surface (5 x 4). (41,)
+    reach_links PandaReach with the whole arm in view: ``reach``'s first 21, then per obstacle,
+                nearest to the arm first: centre - hand (3), the gap to the hand (1), the
+                arm's gap to its surface (1; the nearest of its collision geoms) and centre -
+                the arm's nearest point (3) (5 x 8). (61,) Most touches of ``reach`` policies
+                are the forearm's and the wrist's (links 5-7), which ``reach`` leaves the
+                policy to infer through the kinematics.
     push        PandaPush: the stick tip (3), tip - block (3), goal - block in xy (2) and its
                 length, sin and cos of the block's yaw error (2), the stick's axis (3), the arm's
                 qpos (7) and qvel (7), the block's velocity (6). (34,)
@@ -98,6 +104,49 @@ def _reach(task: Any) -> FeatureMap:
     return FeatureMap("reach", task.obs_dim, task.nq + task.nv + 7 + 4 * n, one)
 
 
+def _reach_links(task: Any) -> FeatureMap:
+    from mppi_gym.engines.base import apply_edits
+    from mppi_gym.tasks.panda_reach import EE_SITE, OBSTACLES
+
+    model = task.spec().compile()
+    data = mujoco.MjData(model)
+    ee = model.site(EE_SITE).id
+    obstacles_ids = [model.geom(name).id for name in OBSTACLES]
+    arm = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
+           and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    # Beyond this gap [m] an obstacle is far for every reach; mj_geomDistance stops there.
+    far = 2.0
+    fromto = np.zeros(6)
+
+    def one(obs: np.ndarray) -> np.ndarray:
+        parts = task.split_obs(obs)
+        apply_edits(model, task.scene_edits(model, parts.scene))
+        data.qpos[:] = parts.qpos
+        mujoco.mj_kinematics(model, data)
+        hand = data.site_xpos[ee].copy()
+        goal = parts.goal - hand
+        obstacles = parts.scene.reshape(-1, 4)
+        centres, radii = obstacles[:, :3], obstacles[:, 3]
+        rows = []
+        for i, geom in enumerate(obstacles_ids):
+            gap, nearest = far, hand
+            for other in arm:
+                d = mujoco.mj_geomDistance(model, data, geom, other, far, fromto)
+                if d < gap:
+                    # fromto: the obstacle's nearest point, then the arm geom's.
+                    gap, nearest = d, fromto[3:].copy()
+            to_hand = centres[i] - hand
+            rows.append([*to_hand, np.linalg.norm(to_hand) - radii[i], gap,
+                         *(centres[i] - nearest)])
+        table = np.array(rows)
+        order = np.argsort(table[:, 4], kind="stable")
+        return np.concatenate([parts.qpos, parts.qvel, goal, [np.linalg.norm(goal)], hand,
+                               table[order].ravel()])
+
+    n = task.scene_dim // 4
+    return FeatureMap("reach_links", task.obs_dim, task.nq + task.nv + 7 + 8 * n, one)
+
+
 def _push(task: Any) -> FeatureMap:
     model = task.spec().compile()
     data = mujoco.MjData(model)
@@ -128,6 +177,7 @@ def _push(task: Any) -> FeatureMap:
 FEATURE_MAPS: dict[str, tuple[str, Callable[[Any], FeatureMap]]] = {
     "point_nav": ("PointNavTask", _point_nav),
     "reach": ("PandaReachTask", _reach),
+    "reach_links": ("PandaReachTask", _reach_links),
     "push": ("PandaPushTask", _push),
 }
 
