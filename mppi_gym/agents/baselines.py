@@ -36,9 +36,9 @@ def _sb3() -> Any:
     try:
         return importlib.import_module("stable_baselines3")
     except ImportError as err:
-        raise ImportError(
+        raise type(err)(
             "RL baselines need stable-baselines3 and torch: pip install torch==2.13.0 "
-            "'mppi_gym[rl]' (the pinned torch is the CPU build)"
+            "'mppi_gym[rl]' (the pinned torch is the CPU build)", name=err.name
         ) from err
 
 
@@ -46,7 +46,8 @@ def _contrib() -> Any:
     try:
         return importlib.import_module("sb3_contrib")
     except ImportError as err:
-        raise ImportError("TQC needs sb3-contrib: pip install 'mppi_gym[rl]'") from err
+        raise type(err)("TQC needs sb3-contrib: pip install 'mppi_gym[rl]'",
+                        name=err.name) from err
 
 
 def algorithm(name: str) -> Any:

@@ -60,7 +60,7 @@ from mppi_gym.engines.base import Trajectory
 try:
     from brax.envs import base as envs_base
 except ImportError as _err:
-    raise ImportError(
+    raise type(_err)(
         f"Brax PPO needs brax, which is not installed ({_err.name} is missing): "
         "pip install 'mppi_gym[brax]'", name=_err.name) from _err
 

@@ -63,9 +63,9 @@ def engine_class(name: str) -> type[Engine]:
     try:
         module = importlib.import_module(module_name)
     except ImportError as err:
-        raise ImportError(
+        raise type(err)(
             f"engine {concrete!r} needs a package that is not installed ({err.name}); "
-            f"for 'warp' install the gpu extra: pip install 'mppi_gym[gpu]'"
+            f"for 'warp' install the gpu extra: pip install 'mppi_gym[gpu]'", name=err.name
         ) from err
     return getattr(module, class_name)
 

@@ -47,9 +47,9 @@ def require_zmq() -> Any:
     """The ``zmq`` module, or an ImportError that says which extra brings it."""
     try:
         import zmq
-    except ImportError:
-        raise ImportError("the bridge needs pyzmq: pip install -e '.[realtime]' (or "
-                          "pip install 'pyzmq>=26')") from None
+    except ImportError as err:
+        raise type(err)("the bridge needs pyzmq: pip install -e '.[realtime]' (or "
+                        "pip install 'pyzmq>=26')", name=err.name) from None
     return zmq
 
 

@@ -36,8 +36,8 @@ def require_viser() -> Any:
     try:
         import viser
     except ImportError as err:
-        raise ImportError(f"the web viewer needs viser ({err}); install the viewer extra: "
-                          "pip install -e '.[viewer]'") from None
+        raise type(err)(f"the web viewer needs viser ({err}); install the viewer extra: "
+                        "pip install -e '.[viewer]'", name=err.name) from None
     return viser
 
 

@@ -20,7 +20,7 @@ try:
     import mujoco_warp  # noqa: F401 - checked here so the error names the extra to install
     import warp  # noqa: F401
 except ImportError as _err:  # the gpu extra is optional; say how to get it
-    raise ImportError(
+    raise type(_err)(
         "the 'warp' engine needs warp-lang and mujoco-warp, which are not installed "
         f"({_err.name} is missing): pip install 'mppi_gym[gpu]'",
         name=_err.name,
