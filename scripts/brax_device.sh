@@ -32,13 +32,16 @@
 #     WALL_S=100000 LIMIT_S=100000 bash scripts/brax_device.sh /tmp/brax_check
 # (TIMESTEPS, NUM_ENVS, DISCOUNTING, WALL_S, LIMIT_S and LAYOUTS set both tasks; POINT_NAV_* and
 # PANDA_REACH_* set one.) REWARD_WEIGHTS="contact=10 ..." sets shaped-reward weights over the
-# tasks' own (both tasks; train_brax.py --reward-weight), as train_sb3.py --reward-weight does;
-# by default the tasks' own weights.
+# tasks' own (both tasks; POINT_NAV_REWARD_WEIGHTS / PANDA_REACH_REWARD_WEIGHTS one;
+# train_brax.py --reward-weight), as train_sb3.py --reward-weight does; by default PointNav's
+# own weights, and PandaReach's with the clearance term of its SAC runs. PANDA_REACH_FEATURES
+# (default reach_links) sets PandaReach's feature map.
 set -uo pipefail
 
-# run_task NAME ID FEATURES TIMESTEPS NUM_ENVS DISCOUNTING WALL_S LIMIT_S LAYOUTS
+# run_task NAME ID FEATURES TIMESTEPS NUM_ENVS DISCOUNTING WALL_S LIMIT_S LAYOUTS WEIGHTS
 run_task() {
   local name=$1 id=$2 features=$3 timesteps=$4 envs=$5 discount=$6 wall=$7 limit=$8 layouts=$9
+  local weights=${10}
   local start=$SECONDS rc
   timeout --kill-after=15 "$limit" "$PY" scripts/train_brax.py "$id" \
     --reward shaped --features "$features" \
@@ -52,7 +55,7 @@ run_task() {
     --num-evals "${NUM_EVALS:-20}" --num-eval-envs "${NUM_EVAL_ENVS:-128}" \
     --num-resets-per-eval "${NUM_RESETS_PER_EVAL:-0}" --layouts "$layouts" \
     --episodes "${EPISODES:-100}" --max-wall-s "$wall" --seed "${SEED:-0}" \
-    ${REWARD_WEIGHTS:+$(printf -- '--reward-weight %s ' $REWARD_WEIGHTS)} \
+    ${weights:+$(printf -- '--reward-weight %s ' $weights)} \
     --model "$OUT/brax_ppo_$name.npz" --json "$OUT/brax_ppo_$name.json" \
     > "$OUT/brax_ppo_$name.log" 2>&1
   rc=$?
@@ -88,13 +91,16 @@ main() {
     "${POINT_NAV_TIMESTEPS:-${TIMESTEPS:-60000000}}" "${POINT_NAV_NUM_ENVS:-${NUM_ENVS:-4096}}" \
     "${POINT_NAV_DISCOUNTING:-${DISCOUNTING:-0.99}}" \
     "${POINT_NAV_WALL_S:-${WALL_S:-120}}" "${POINT_NAV_LIMIT_S:-${LIMIT_S:-175}}" \
-    "${POINT_NAV_LAYOUTS:-${LAYOUTS:-1024}}"
+    "${POINT_NAV_LAYOUTS:-${LAYOUTS:-1024}}" "${POINT_NAV_REWARD_WEIGHTS:-${REWARD_WEIGHTS:-}}"
   # PandaReach: 7 DOF, 15 capsules against 5 spheres, 2 physics steps per control step.
-  run_task panda_reach mppi_gym/PandaReach-v0 reach \
+  # The input and reward of the SB3 SAC runs past 90 % (benchmarks/NOTES.md): the arm's gaps to
+  # the obstacles, and the clearance term within 5 cm.
+  run_task panda_reach mppi_gym/PandaReach-v0 "${PANDA_REACH_FEATURES:-reach_links}" \
     "${PANDA_REACH_TIMESTEPS:-${TIMESTEPS:-20000000}}" "${PANDA_REACH_NUM_ENVS:-${NUM_ENVS:-2048}}" \
     "${PANDA_REACH_DISCOUNTING:-${DISCOUNTING:-0.97}}" \
     "${PANDA_REACH_WALL_S:-${WALL_S:-175}}" "${PANDA_REACH_LIMIT_S:-${LIMIT_S:-235}}" \
-    "${PANDA_REACH_LAYOUTS:-${LAYOUTS:-512}}"
+    "${PANDA_REACH_LAYOUTS:-${LAYOUTS:-512}}" \
+    "${PANDA_REACH_REWARD_WEIGHTS:-${REWARD_WEIGHTS:-clearance=1 clearance_margin=0.05}}"
 
   echo "total $SECONDS s; exit $status" | tee -a "$LOG"
   return "$status"

@@ -42,7 +42,10 @@ from mppi_gym.tasks.rewards import GoalRewardWeights
 POINT_NAV, PANDA_REACH = "mppi_gym/PointNav-v0", "mppi_gym/PandaReach-v0"
 # PointNav seed 1: driving straight at the goal reaches it (step 57) without touching an
 # obstacle; PandaReach seed 3: smooth joint-velocity commands below the servos' force limits.
-CASES = {POINT_NAV: ("point_nav", 1, 60), PANDA_REACH: ("reach", 3, 8)}
+# PandaReach trains on the arm-aware map with the clearance term (margin 0.5 m here, so that it
+# pays on every step of these obstacle-free actions); the hand-only map is checked beside it.
+CASES = {POINT_NAV: ("point_nav", 1, 60), PANDA_REACH: ("reach_links", 3, 8)}
+EXTRA_FEATURES = {PANDA_REACH: "reach"}
 RTOL, ATOL = 1e-5, 1e-4
 
 
@@ -50,6 +53,8 @@ def _weights(env_id: str):
     """The task's shaped weights with PPO's discount, as train_brax.py passes them."""
     probe = gym.make(env_id, reward="shaped")
     weights = dataclasses.replace(probe.unwrapped.reward_weights, gamma=0.97)
+    if env_id == PANDA_REACH:
+        weights = dataclasses.replace(weights, clearance=1.0, clearance_margin=0.5)
     probe.close()
     return weights
 
@@ -64,6 +69,11 @@ class Pair:
         self.env = TaskBraxEnv(env_id, layouts=1, layout_seed=self.seed, reward="shaped",
                                reward_weights=self.weights, features=self.features)
         self.reset, self.step = jax.jit(self.env.reset), jax.jit(self.env.step)
+        self.extra = None  # (name, jitted features_of) of a second map on the same states
+        if env_id in EXTRA_FEATURES:
+            other = TaskBraxEnv(env_id, layouts=1, layout_seed=self.seed,
+                                features=EXTRA_FEATURES[env_id])
+            self.extra = (EXTRA_FEATURES[env_id], jax.jit(other.features_of))
 
     def world(self) -> gym.Env:
         return gym.make(self.env_id, reward="shaped", reward_weights=self.weights)
@@ -95,7 +105,7 @@ def test_shaped_reward_and_features_follow_the_gymnasium_world(pair):
     state = pair.reset(jax.random.PRNGKey(0))
     assert state.obs.shape == (fmap.dim,) == (pair.env.observation_size,)
     np.testing.assert_allclose(np.asarray(state.obs), fmap(obs), rtol=RTOL, atol=ATOL)
-    rewards, terminated, info = [], False, {}
+    rewards, clearances, terminated, info = [], [], False, {}
     for i in range(pair.steps):
         action = pair.action(i, obs, task)
         state = pair.step(state, jnp.asarray(action))
@@ -107,8 +117,16 @@ def test_shaped_reward_and_features_follow_the_gymnasium_world(pair):
         np.testing.assert_allclose(np.asarray(state.obs), fmap(obs), rtol=RTOL, atol=ATOL,
                                    err_msg=f"step {i}")
         assert float(state.done) == float(terminated), f"step {i}"
+        if pair.extra is not None:
+            name, features_of = pair.extra
+            data = state.pipeline_state
+            raw = jnp.concatenate([data.qpos, data.qvel, pair.env._starts[0, task.nq + task.nv:]])
+            np.testing.assert_allclose(np.asarray(features_of(data, raw)),
+                                       feature_map(name, task)(obs), rtol=RTOL, atol=ATOL,
+                                       err_msg=f"step {i} {name}")
         terms = {k: float(state.metrics[f"reward_{k}"]) for k in
-                 ("progress", "success", "contact", "effort", "time")}
+                 ("progress", "success", "contact", "clearance", "effort", "time")}
+        clearances.append(terms["clearance"])
         np.testing.assert_allclose(sum(terms.values()), float(state.reward), atol=1e-5)
         for name, value in terms.items():
             np.testing.assert_allclose(value, info[f"reward_{name}"], rtol=RTOL, atol=ATOL,
@@ -116,6 +134,8 @@ def test_shaped_reward_and_features_follow_the_gymnasium_world(pair):
         if terminated:
             break
     assert np.ptp(rewards) > 0.1, "the robot should move, and its reward change"
+    if pair.weights.clearance:
+        assert np.ptp(clearances) > 1e-3, "the arm's gap should change the clearance term"
     if pair.env_id == POINT_NAV:
         assert terminated and info["is_success"], "the straight drive should reach the goal"
         assert float(state.metrics["success"]) == 1.0
@@ -149,11 +169,12 @@ def test_bad_options_are_named():
         TaskBraxEnv(POINT_NAV, layouts=1, features="reach")
     with pytest.raises(ValueError, match="pass reward to TaskBraxEnv itself"):
         TaskBraxEnv(POINT_NAV, {"reward": "shaped"}, layouts=1)
-    with pytest.raises(ValueError, match=r"clearance term .* has no JAX version"):
+    with pytest.raises(ValueError, match=r"clearance term .* has a JAX version in "
+                                         r"TaskBraxEnv for PandaReach only"):
         TaskBraxEnv(POINT_NAV, layouts=1, reward="shaped",
                     reward_weights=GoalRewardWeights(clearance=1.0))
-    with pytest.raises(ValueError, match=r"feature map 'push' has no JAX version in "
-                                         r"TaskBraxEnv \(those with one: point_nav, reach\)"):
+    with pytest.raises(ValueError, match=r"feature map 'push' has no JAX version in TaskBraxEnv "
+                                         r"\(those with one: point_nav, reach, reach_links\)"):
         TaskBraxEnv("mppi_gym/PandaPush-v0", layouts=1, features="push")
 
 
