@@ -46,6 +46,9 @@ CASES = {
 def test_a_missing_extra_is_a_module_not_found_error_naming_it(case, monkeypatch):
     package, load, advice = CASES[case]
     monkeypatch.setitem(sys.modules, package, None)
+    # Its submodules too, which an earlier test may have imported (import finds them first).
+    for cached in [m for m in sys.modules if m.startswith(package + ".")]:
+        monkeypatch.delitem(sys.modules, cached)
     # The adapters import their package when they are imported: they are imported afresh
     # (and put back as they were afterwards).
     for cached in [m for m in sys.modules
