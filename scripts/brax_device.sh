@@ -26,6 +26,14 @@
 # 1024 / 512 layouts, not the resets, bounds the variety, and a reset program would be one
 # more compilation).
 #
+# On the device (no package registry there) the packages it lacks fit one part of 13 MB, so one
+# call runs the whole round: stage them here with
+#     ../shared/device/stage-site.sh mujoco==3.17.0 mujoco-mjx==3.17.0 gymnasium==1.4.0 \
+#         farama-notifications cloudpickle trimesh brax==0.14.2 jaxopt ml_collections glfw tensorboardX
+# (it writes .device-site/1), then call the device with that folder carried and
+#     cat .device-site/1/part-* | xz -d | tar -xf - -C /tmp && \
+#         export PYTHONPATH=/tmp/site312:$PWD && bash scripts/brax_device.sh $OUT/brax
+#
 # Every size can be overridden from the environment, e.g. a CPU check that it runs end to end:
 #     TIMESTEPS=2000 NUM_ENVS=8 BATCH_SIZE=8 NUM_MINIBATCHES=2 UNROLL=8 NUM_EVALS=2 \
 #     NUM_EVAL_ENVS=4 LAYOUTS=2 EPISODES=2 POLICY_LAYERS=16 VALUE_LAYERS=16 \
