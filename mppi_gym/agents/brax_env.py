@@ -167,7 +167,8 @@ class TaskBraxEnv(envs_base.Env):
                                  f"{self.reward_weights.clearance}) has a JAX version in "
                                  "TaskBraxEnv for PandaReach only; set clearance=0 (SB3 "
                                  "trains with it)")
-            self._clearance = ArmGaps(world.model, far=self.reward_weights.clearance_margin)
+            self._clearance = ArmGaps(world.model, task.arm_geoms(world.model),
+                                      far=self.reward_weights.clearance_margin)
         self.features = features
         self.feature_map: FeatureMap | None = None
         self._needs_kinematics = False

@@ -39,14 +39,12 @@ class ArmGaps:
     clearance term of the shaped reward), and the nearest point on the robot's surface.
 
     Args:
-        model: the task's model; its robot geoms are those of any body but the world's that
-            collide (the set the task's ``clearance`` reads).
+        model: the task's model.
+        arm: the robot's collision geoms (e.g. ``PandaReachTask.arm_geoms(model)``).
         far: gaps are capped at this [m] (as ``mj_geomDistance``'s ``distmax``).
     """
 
-    def __init__(self, model: mujoco.MjModel, far: float) -> None:
-        arm = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
-               and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    def __init__(self, model: mujoco.MjModel, arm: list[int], far: float) -> None:
         kinds = {int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_BOX)}
         other = [g for g in arm if int(model.geom_type[g]) not in kinds]
         if other:
@@ -111,7 +109,8 @@ def _reach_features(task: Any, model: mujoco.MjModel, links: bool = False) -> Fe
     from mppi_gym.tasks.panda_reach import EE_SITE
 
     hand_site = model.site(EE_SITE).id
-    gaps = ArmGaps(model, far=2.0)  # sb3_features' cap for reach_links
+    # sb3_features' cap for reach_links
+    gaps = ArmGaps(model, task.arm_geoms(model), far=2.0) if links else None
 
     def features(obs: jax.Array, kin: Any) -> jax.Array:
         qpos, qvel, goal, scene = _split(task, obs)
@@ -120,7 +119,7 @@ def _reach_features(task: Any, model: mujoco.MjModel, links: bool = False) -> Fe
         obstacles = scene.reshape(-1, 4)
         centres, radii = obstacles[:, :3], obstacles[:, 3]
         head = [qpos, qvel, to_goal, jnp.linalg.norm(to_goal)[None], hand]
-        if not links:
+        if gaps is None:
             return jnp.concatenate([*head, _obstacle_features(centres, radii, hand)])
         arm_gap, point = gaps(kin, centres, radii)
         point = jnp.where(jnp.isnan(point), hand, point)  # none within reach: the hand
@@ -135,7 +134,6 @@ def _reach_features(task: Any, model: mujoco.MjModel, links: bool = False) -> Fe
 
 def _reach_links_features(task: Any, model: mujoco.MjModel) -> FeatureFn:
     return _reach_features(task, model, links=True)
-
 
 
 JAX_FEATURES: dict[str, tuple[Callable[[Any, mujoco.MjModel], FeatureFn], bool]] = {

@@ -112,8 +112,7 @@ def _reach_links(task: Any) -> FeatureMap:
     data = mujoco.MjData(model)
     ee = model.site(EE_SITE).id
     obstacles_ids = [model.geom(name).id for name in OBSTACLES]
-    arm = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
-           and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    arm = task.arm_geoms(model)
     # Beyond this gap [m] an obstacle is far for every reach; mj_geomDistance stops there.
     far = 2.0
     fromto = np.zeros(6)

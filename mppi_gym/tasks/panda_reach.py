@@ -216,13 +216,19 @@ class PandaReachTask(Task):
         data.mocap_pos[0] = goal
 
     @staticmethod
+    def arm_geoms(model: mujoco.MjModel) -> list[int]:
+        """The arm's collision geoms: those of any body but the world's (the obstacles') that
+        collide; the set every arm-obstacle distance (metrics, rewards, features) reads."""
+        return [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
+                and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+    @staticmethod
     def clearance(model: mujoco.MjModel, distmax: float = 1.0
                   ) -> Callable[[mujoco.MjData], float]:
         """The smallest arm-obstacle distance [m] of a world's data (negative: penetration;
         ``distmax`` where none is nearer)."""
         obstacles = [model.geom(name).id for name in OBSTACLES]
-        arm = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0
-               and (model.geom_contype[g] or model.geom_conaffinity[g])]
+        arm = PandaReachTask.arm_geoms(model)
 
         def clearance(d: mujoco.MjData) -> float:
             return float(min(mujoco.mj_geomDistance(model, d, geom, other, distmax, None)
