@@ -3,6 +3,7 @@ VecNormalize, checkpoints that carry their id and statistics, all through the on
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 
@@ -40,7 +41,9 @@ from mppi_gym.tasks.rewards import (
 NAV = "mppi_gym/PointNav-v0"
 REACH = "mppi_gym/PandaReach-v0"
 PUSH = "mppi_gym/PandaPush-v0"
-SHAPED = [NAV, REACH, PUSH]
+BOX, BALL, DIFF = ("mppi_gym/OmniPushBox-v0", "mppi_gym/OmniPushSphere-v0",
+                   "mppi_gym/DiffDrivePushBox-v0")
+SHAPED = [NAV, REACH, PUSH, BOX, BALL, DIFF]
 CASES = [(s.id, "cost") for s in TASKS] + [(i, "shaped") for i in SHAPED]
 
 
@@ -273,6 +276,126 @@ def test_panda_push_shaped_reward_telescopes_and_pays_success():
         gym.make(PUSH, reward="shaped", reward_weights=GoalRewardWeights())
     with pytest.raises(ValueError, match=r"PushRewardWeights\.push must be a finite number"):
         PushRewardWeights(push=-1.0)
+    env.close()
+
+
+def _mobile_distances(data, goal):
+    """What the mobile push reward measures, written out from the world's poses."""
+    robot, obj = data.site("robot/center").xpos[:2], data.body("object").xpos[:2]
+    x = data.body("object").xmat.reshape(3, 3)[:, 0]
+    cos = (robot - obj) @ (goal[:2] - obj) / (np.linalg.norm(robot - obj)
+                                              * np.linalg.norm(goal[:2] - obj) + 1e-6)
+    quarter = np.pi / 2  # the box is square: its yaw error is modulo a quarter turn
+    yaw = (np.arctan2(x[1], x[0]) - goal[2] + quarter / 2) % quarter - quarter / 2
+    return {"approach": np.linalg.norm(robot - obj), "align": cos + 1.0,
+            "push": np.linalg.norm(goal[:2] - obj), "yaw": abs(yaw)}
+
+
+@pytest.mark.parametrize("env_id", [BOX, DIFF])
+def test_mobile_push_shaped_reward_telescopes_and_pays_contact_and_success(env_id):
+    w = dataclasses.replace(gym.make(env_id, reward="shaped").unwrapped.reward_weights,
+                            gamma=1.0)
+    env = gym.make(env_id, reward="shaped", reward_weights=w)
+    world = env.unwrapped
+    obs, _ = env.reset(seed=2)
+    goal = obs[-3:]
+    start, sums = _mobile_distances(world.data, goal), {}
+    rng = np.random.default_rng(1)
+    for _ in range(30):  # the robot wanders; it may or may not touch the box
+        _, reward, terminated, _, info = env.step(rng.uniform(-1.0, 1.0, world.task.nu))
+        terms = _shaped(info)
+        assert reward == pytest.approx(sum(terms.values())) and not terminated
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + v
+    end = _mobile_distances(world.data, goal)
+    for name in start:  # gamma = 1: each potential's sum is its weight times the progress
+        assert sums[name] == pytest.approx(getattr(w, name) * (start[name] - end[name]),
+                                           abs=1e-6), name
+    assert sums["approach"] != 0 and sums["height"] == 0 and sums["contact"] == 0
+    # The box (the world's draw of its size) pressed 2 mm into obstacle0's lower face: one
+    # contact step, -w_contact.
+    obstacle, box = world.task.obstacles[0], world.model.joint("object").qposadr[0]
+    half = world.model.geom("object").size[1]
+    qpos = world.data.qpos.copy()
+    qpos[box:box + 2] = obstacle.pos[0], obstacle.pos[1] - obstacle.half[1] - half + 0.002
+    qpos[box + 3:box + 7] = [1.0, 0.0, 0.0, 0.0]
+    _restart_at(env, qpos, goal)
+    info = env.step(np.zeros(world.task.nu))[4]
+    assert info["contact_count"] == 1 and _shaped(info)["contact"] == -w.contact == -1.0
+    # The box on the goal at rest, the robot behind it: success, the bonus, phi = 0.
+    qpos[box:box + 2], qpos[box + 3:box + 7] = goal[:2], [1.0, 0.0, 0.0, 0.0]
+    _restart_at(env, qpos, goal)
+    before = _mobile_distances(world.data, goal)
+    _, _, terminated, _, info = env.step(np.zeros(world.task.nu))
+    terms = _shaped(info)
+    assert terminated and info["is_success"] and terms["success"] == w.success
+    assert terms["push"] == pytest.approx(w.push * before["push"], abs=1e-6)
+    env.close()
+
+
+def test_the_ball_is_not_charged_for_its_walls_or_its_yaw():
+    env = gym.make(BALL, reward="shaped")
+    w = env.unwrapped.reward_weights
+    assert (w.contact, w.yaw) == (0.0, 0.0) and w.push > 0
+    env.reset(seed=0)
+    info = env.step(np.zeros(3))[4]
+    assert "reward_contact" not in info and info["reward_yaw"] == 0.0
+    with pytest.raises(ValueError, match=r"contact weight 1\.0 given, but this task's metrics "
+                                         "count no obstacle contacts"):
+        bad = gym.make(PUSH, reward="shaped", reward_weights=PushRewardWeights(contact=1.0))
+        bad.reset(seed=0)
+        bad.step(np.zeros(7))
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", [BOX, DIFF])
+def test_mobile_push_features_are_in_the_robots_frame(env_id):
+    env = gym.make(env_id)
+    world = env.unwrapped
+    fmap = feature_map("mobile_push", world.task)
+    obs, _ = env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(15):  # moving and turned: a frame error would show
+        obs = env.step(rng.uniform(-1.0, 1.0, world.task.nu))[0]
+    f, data = fmap(obs), world.data
+    mujoco.mj_forward(world.model, data)  # poses of the state observed (mj_step leaves the last
+    assert f.shape == (fmap.dim,) == (22,)  # substep's start in xpos)
+    robot, obj = data.site("robot/center").xpos[:2], data.body("object").xpos[:2]
+    body = world.model.site_bodyid[world.model.site("robot/center").id]
+    heading = np.arctan2(data.xmat[body][3], data.xmat[body][0])
+    c, s = np.cos(heading), np.sin(heading)
+    to_world = np.array([[c, -s], [s, c]])
+    assert abs(heading) > 0.01
+    np.testing.assert_allclose(to_world @ f[0:2], obj - robot, atol=1e-9)
+    np.testing.assert_allclose(f[2], np.linalg.norm(obj - robot), atol=1e-9)
+    np.testing.assert_allclose(to_world @ f[3:5], obs[-3:-1] - obj, atol=1e-9)
+    # Velocities: the world's joint velocities (world-frame xy for the slide joints and for a
+    # free joint's linear part) turned into the robot's frame; MuJoCo's body velocity is taken
+    # at a point a few mm from the free joint's, hence 2 mm/s.
+    m = world.model
+    if env_id == BOX:
+        robot_v = [obs[m.nq + m.joint(f"robot/{j}").dofadr[0]] for j in ("x", "y", "yaw")]
+    else:
+        adr = m.nq + m.joint("robot/chassis").dofadr[0]
+        robot_v = [obs[adr], obs[adr + 1], obs[adr + 5]]  # local angular z: the floor is flat
+    np.testing.assert_allclose(to_world @ f[8:10], robot_v[:2], atol=2e-3)
+    np.testing.assert_allclose(f[10], robot_v[2], atol=1e-4)  # the chassis tilts a little
+    adr = m.nq + m.joint("object").dofadr[0]
+    np.testing.assert_allclose(to_world @ f[11:13], obs[adr:adr + 2], atol=2e-3)
+    assert np.linalg.norm(robot_v[:2]) > 0.05  # it was moving
+    table = f[14:].reshape(2, 4)
+    assert table[0, 2] <= table[1, 2]  # nearest to the object first
+    for row in table:
+        centre = robot + to_world @ row[:2]
+        ob = min(world.task.obstacles, key=lambda o: np.linalg.norm(centre - o.pos))
+        np.testing.assert_allclose(centre, ob.pos, atol=1e-9)
+        gap = np.abs(obj - ob.pos) - np.asarray(ob.half[:2])
+        expected = (np.linalg.norm(np.maximum(gap, 0)) + min(gap.max(), 0)
+                    - np.hypot(*world.task.obj_size[:2]))
+        assert row[2] == pytest.approx(expected, abs=1e-9)
+    with pytest.raises(ValueError, match="is for OmniPushBoxTask or OmniPushSphereTask or "
+                                         "DiffDrivePushBoxTask, not for PandaPushTask"):
+        feature_map("mobile_push", gym.make(PUSH).unwrapped.task)
     env.close()
 
 

@@ -24,6 +24,12 @@ world's task), and :class:`~mppi_gym.agents.baselines.SB3Policy` applies it befo
     push        PandaPush: the stick tip (3), tip - block (3), goal - block in xy (2) and its
                 length, sin and cos of the block's yaw error (2), the stick's axis (3), the arm's
                 qpos (7) and qvel (7), the block's velocity (6). (34,)
+    mobile_push OmniPushBox, OmniPushSphere, DiffDrivePushBox: in the robot's frame (its
+                heading), object - robot (2) and its length, goal - object (2) and its length,
+                sin and cos of the object's yaw error times its symmetry (2), the robot's
+                velocity (2) and yaw rate, the object's velocity (2) and yaw rate, and per
+                obstacle, nearest to the object first: centre - robot (2), the gap between it
+                and the circle around the object, and around the robot (2 x 4). (22,)
 """
 
 from __future__ import annotations
@@ -172,12 +178,60 @@ def _push(task: Any) -> FeatureMap:
     return FeatureMap("push", task.obs_dim, 34, one)
 
 
-# name -> (the task class it is for, its builder)
-FEATURE_MAPS: dict[str, tuple[str, Callable[[Any], FeatureMap]]] = {
-    "point_nav": ("PointNavTask", _point_nav),
-    "reach": ("PandaReachTask", _reach),
-    "reach_links": ("PandaReachTask", _reach_links),
-    "push": ("PandaPushTask", _push),
+def _mobile_push(task: Any) -> FeatureMap:
+    model = task.spec().compile()
+    data = mujoco.MjData(model)
+    robot_body = int(model.site_bodyid[model.site("robot/center").id])
+    centre_site, obj = model.site("robot/center").id, model.body("object").id
+    centres = np.array([ob.pos for ob in task.obstacles], dtype=float)
+    halves = np.array([ob.half[:2] for ob in task.obstacles], dtype=float)
+    obj_radius = (float(np.hypot(*task.obj_size[:2])) if task.obj == "box"
+                  else float(task.obj_size[0]))
+    velocity = np.zeros(6)
+
+    def gaps(point: np.ndarray, radius: float) -> np.ndarray:
+        q = np.abs(point - centres) - halves  # (n, 2); a box's signed distance, as the cost's
+        return (np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+                - radius)
+
+    def one(obs: np.ndarray) -> np.ndarray:
+        parts = task.split_obs(obs)
+        data.qpos[:], data.qvel[:] = parts.qpos, parts.qvel
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_comVel(model, data)
+        robot = data.site_xpos[centre_site][:2].copy()
+        heading = data.xmat[robot_body].reshape(3, 3)[:2, 0]
+        c, s = heading / np.linalg.norm(heading)
+        to_robot_frame = np.array([[c, s], [-s, c]])  # rotates a world xy vector by -heading
+        xy = data.xpos[obj][:2].copy()
+        xaxis = data.xmat[obj].reshape(3, 3)[:, 0]
+        to_obj, to_goal = xy - robot, parts.goal[:2] - xy
+        n = max(task.symmetry, 1)
+        dyaw = n * (float(np.arctan2(xaxis[1], xaxis[0])) - float(parts.goal[2]))
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, robot_body, velocity, 0)
+        robot_v, robot_w = to_robot_frame @ velocity[3:5], velocity[2]
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, obj, velocity, 0)
+        obj_v, obj_w = to_robot_frame @ velocity[3:5], velocity[2]
+        obj_gap, robot_gap = gaps(xy, obj_radius), gaps(robot, task.robot_radius)
+        order = np.argsort(obj_gap, kind="stable")
+        table = np.column_stack([(centres - robot) @ to_robot_frame.T, obj_gap, robot_gap])
+        return np.concatenate([to_robot_frame @ to_obj, [np.linalg.norm(to_obj)],
+                               to_robot_frame @ to_goal, [np.linalg.norm(to_goal)],
+                               [np.sin(dyaw), np.cos(dyaw)] if task.symmetry else [0.0, 1.0],
+                               robot_v, [robot_w], obj_v, [obj_w], table[order].ravel()])
+
+    return FeatureMap("mobile_push", task.obs_dim, 14 + 4 * len(task.obstacles), one)
+
+
+# name -> (the task classes it is for, its builder)
+FEATURE_MAPS: dict[str, tuple[tuple[str, ...], Callable[[Any], FeatureMap]]] = {
+    "point_nav": (("PointNavTask",), _point_nav),
+    "reach": (("PandaReachTask",), _reach),
+    "reach_links": (("PandaReachTask",), _reach_links),
+    "push": (("PandaPushTask",), _push),
+    "mobile_push": (("OmniPushBoxTask", "OmniPushSphereTask", "DiffDrivePushBoxTask"),
+                    _mobile_push),
 }
 
 
@@ -186,9 +240,10 @@ def feature_map(name: str, task: Any) -> FeatureMap:
     another task."""
     if name not in FEATURE_MAPS:
         raise ValueError(f"unknown feature map {name!r}; maps: {', '.join(FEATURE_MAPS)}")
-    cls, build = FEATURE_MAPS[name]
-    if type(task).__name__ != cls:
-        raise ValueError(f"feature map {name!r} is for {cls}, not for {type(task).__name__}")
+    classes, build = FEATURE_MAPS[name]
+    if type(task).__name__ not in classes:
+        raise ValueError(f"feature map {name!r} is for {' or '.join(classes)}, not for "
+                         f"{type(task).__name__}")
     return build(task)
 
 

@@ -32,6 +32,16 @@ Two changes to the paper's cost, each made after runs failed (benchmarks/NOTES.m
   a square footprint overstates its reach by up to 0.1 m at the sides: with that weight on, a
   robot had to go round the box past an obstacle and stalled instead (benchmarks/NOTES.md).
   Both weights are 0 where touching is allowed.
+
+Shaped reward for RL (``gym.make(id, reward="shaped")``,
+:class:`~mppi_gym.tasks.rewards.PushReward`, :data:`MOBILE_PUSH_REWARD`): per step
+``w (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the object in xy (w 2),
+``cos(alpha) + 1`` of the alignment term (w 1), the object's distance to the goal [m] (w 10: a
+push of about 1.8 m is worth about 18), its yaw error [rad] (w 2, modulo the symmetry; 0 for
+the ball); ``+10`` once the task succeeds (which ends the episode, phi = 0), ``-1`` on each step
+with an obstacle contact (where touching fails the episode; the ball's walls may be touched)
+and ``-0.01 mean((a / a_max)^2)``; ``gamma`` = 0.99 unless
+``reward_weights=PushRewardWeights(gamma=...)`` sets the learner's.
 """
 
 from __future__ import annotations
@@ -52,9 +62,14 @@ from mppi_gym.robots import attach_robot
 from mppi_gym.robots.mobile import COLLISION
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.costs import box_distance, contact_normal_force, wrap_angle
+from mppi_gym.tasks.rewards import EpisodeReward, PushReward, PushRewardWeights
 
 ARENA = 2.5  # the floor spans [-ARENA, ARENA]^2 [m]
 Pose = tuple[float, float, float]  # x, y, yaw [m, m, rad]
+# The shaped reward's weights (module docstring); the tool's height does not apply to a robot
+# on the floor.
+MOBILE_PUSH_REWARD = PushRewardWeights(approach=2.0, align=1.0, push=10.0, yaw=2.0, height=0.0,
+                                       success=10.0, contact=1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,6 +256,7 @@ class MobilePushTask(Task):
     camera: ClassVar[Mapping[str, Any]] = {"distance": 5.5, "elevation": -60.0,
                                            "lookat": np.array([0.0, 0.0, 0.0])}
     jitter = (0.02, 0.05)  # start pose noise per episode: +-m in x and y, +-rad in yaw
+    default_reward_weights: ClassVar[Any] = MOBILE_PUSH_REWARD
 
     def __init__(self, start: str = "A", goal: Sequence[float] | None = None,
                  **kwargs: Any) -> None:
@@ -343,6 +359,30 @@ class MobilePushTask(Task):
         return MobilePushMetrics(episode.goal, self.obstacles, self.symmetry, self.position_tol,
                                  self.yaw_tol, self.max_speed, self.no_contact,
                                  self.goal_region)
+
+    # ------------------------------------------------------------------ rewards for RL
+
+    def push_distances(self, data: mujoco.MjData, goal: np.ndarray) -> dict[str, float]:
+        """The shaped reward's distances at ``data`` (see the module docstring): approach
+        [m], align (cos(alpha) + 1), push [m], yaw [rad] and height (0: not used)."""
+        robot = data.sensor("robot_pos").data[:2]
+        body = data.body("object")
+        xaxis = body.xmat.reshape(3, 3)[:, 0]
+        robot_rel, goal_rel = robot - body.xpos[:2], goal[:2] - body.xpos[:2]
+        cos_alpha = float(robot_rel @ goal_rel) / (
+            float(np.linalg.norm(robot_rel) * np.linalg.norm(goal_rel)) + 1e-6)
+        yaw = math.atan2(float(xaxis[1]), float(xaxis[0]))
+        return {"approach": float(np.linalg.norm(robot_rel)), "align": cos_alpha + 1.0,
+                "push": float(np.linalg.norm(goal_rel)),
+                "yaw": abs(float(yaw_error(yaw, float(goal[2]), self.symmetry))),
+                "height": 0.0}
+
+    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
+                      weights: PushRewardWeights) -> EpisodeReward:
+        """The shaped reward of the module docstring."""
+        goal = np.asarray(episode.goal, dtype=float)
+        scale = np.maximum(np.abs(self.ctrl_low), np.abs(self.ctrl_high))
+        return PushReward(weights, lambda d: self.push_distances(d, goal), data, scale)
 
 
 def place_planar(model: mujoco.MjModel, qpos: np.ndarray, pose: Pose) -> None:

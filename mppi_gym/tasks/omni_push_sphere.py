@@ -13,6 +13,10 @@ the success test is the issue's "at the goal between the walls", not a radius (f
 default goal; a goal given elsewhere keeps a rectangle of that size around it). Start poses
 (``start=``) "A" and "B".
 
+Shaped reward for RL (``reward="shaped"``): the mobile push reward of
+:mod:`mppi_gym.tasks.mobile_push` without its contact and yaw terms (the walls may be touched;
+a ball has no yaw).
+
 Observation (26,): qpos (ball free joint 7 + robot x, y, yaw), qvel (6 + 3), goal (x, y, yaw;
 the yaw is unused).
 """
@@ -21,11 +25,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from mppi_gym.robots.mobile import OMNI_BASE, omni_base_spec
 from mppi_gym.settings import MPPIConfig
 from mppi_gym.tasks.mobile_push import (
+    MOBILE_PUSH_REWARD,
     MobilePushTask,
     MobilePushWeights,
     Obstacle,
@@ -78,3 +83,5 @@ class OmniPushSphereTask(MobilePushTask):
         eta_max=10.0, noise="halton", knots=3, num_variants=8,
     )
     place_robot = staticmethod(place_planar)
+    default_reward_weights: ClassVar[Any] = dataclasses.replace(MOBILE_PUSH_REWARD, yaw=0.0,
+                                                                contact=0.0)

@@ -191,6 +191,8 @@ class PushRewardWeights:
         success: once, on the step of success.
         effort: per unit of mean((a / a_max)^2).
         time: per control step.
+        contact: per control step with an obstacle contact (the metrics' ``contact_count``
+            rose); 0: off, as for a push without obstacles.
         gamma: the potentials' discount; set it to the RL algorithm's gamma.
     """
 
@@ -202,6 +204,7 @@ class PushRewardWeights:
     success: float = 10.0
     effort: float = 0.01
     time: float = 0.0
+    contact: float = 0.0
     gamma: float = 0.99
 
     def __post_init__(self) -> None:
@@ -215,8 +218,10 @@ PUSH_DISTANCES = ("approach", "align", "push", "yaw", "height")
 class PushReward(EpisodeReward):
     """A push's shaped reward: per distance ``d`` of :data:`PUSH_DISTANCES`,
     ``w_d (gamma phi_d(s') - phi_d(s))`` with ``phi_d = -d`` (0 once the push succeeds, which
-    ends the episode), plus ``w_success`` on success, ``-w_effort mean((a / a_max)^2)`` and
-    ``-w_time``; each term under its name in ``info`` (``reward_push``, ...).
+    ends the episode), plus ``w_success`` on success, ``-w_effort mean((a / a_max)^2)``,
+    ``-w_time`` and, where ``w_contact`` is set, ``-w_contact`` on each step with an obstacle
+    contact (read from the metrics' ``contact_count``); each term under its name in ``info``
+    (``reward_push``, ...).
 
     Args:
         weights: the reward's weights.
@@ -233,6 +238,7 @@ class PushReward(EpisodeReward):
         self.before = self._checked(distances(data))
         scale = np.asarray(ctrl_scale, dtype=float)
         self.ctrl_scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+        self.contact_count = 0
 
     @staticmethod
     def _checked(d: Mapping[str, float]) -> dict[str, float]:
@@ -251,5 +257,12 @@ class PushReward(EpisodeReward):
         effort = float(np.mean((np.asarray(action, dtype=float) / self.ctrl_scale) ** 2))
         terms.update(success=w.success * float(success), effort=-w.effort * effort,
                      time=-w.time)
+        if w.contact:
+            if "contact_count" not in info:
+                raise ValueError(f"contact weight {w.contact} given, but this task's metrics "
+                                 "count no obstacle contacts; set contact=0")
+            count = int(info["contact_count"])
+            terms["contact"] = -w.contact * float(count > self.contact_count)
+            self.contact_count = count
         self.before = after
         return terms
