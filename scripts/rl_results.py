@@ -29,7 +29,9 @@ from mppi_gym.agents.sb3_training import CurvePoint, plot_curve
 from mppi_gym.bench.report import mean_std
 
 TASKS = {"mppi_gym/PointNav-v0": "point_nav", "mppi_gym/PandaReach-v0": "panda_reach",
-         "mppi_gym/PandaPush-v0": "panda_push"}
+         "mppi_gym/PandaPush-v0": "panda_push", "mppi_gym/OmniPushBox-v0": "omni_push_box",
+         "mppi_gym/OmniPushSphere-v0": "omni_push_sphere",
+         "mppi_gym/DiffDrivePushBox-v0": "diff_drive_push_box"}
 
 
 def stat(values: list[Any], digits: int = 2) -> str:

@@ -39,8 +39,8 @@ from mppi_gym.tasks.omni_push_box import GOAL, OBSTACLES, STARTS
 @dataclasses.dataclass(frozen=True)
 class DiffDriveWeights(MobilePushWeights):
     """The paper's weights for the differential-drive push (figure non_prehensile_boxer), but w_t =
-    1 (paper 0.1), w_Op = 5 (paper 2) and w_cl = 5 (new). w_t: with 0.1, 2 of the first 11 held-
-    out episodes of start A (seeds 1001, 1003) stalled with the robot stopped about 0.55 m
+    1 (paper 0.1), w_Op = 5 (paper 2) and w_cl = 5 (new). w_t: with 0.1, 2 of the first 11
+    held-out episodes of start A (seeds 1001, 1003) stalled with the robot stopped about 0.55 m
     behind the box in the gap between the obstacles, where every turn towards the box brushed
     obstacle 1 in some rollout and the pull to the box was too weak to pay for it; with 1 both
     succeed (3.6 s and 2.9 s), as the omnidirectional box needed the same change
