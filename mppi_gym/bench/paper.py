@@ -244,7 +244,10 @@ EXPERIMENTS: tuple[Experiment, ...] = (
                _mobile(8, "diff_drive_push_box", "mppi_gym/DiffDrivePushBox-v0", 2000,
                        {"A": _s(18.31, note="one time for the experiment"),
                         "B": _s(18.31, note="one time for the experiment")},
-                       note="seeds 2000-2019: 1000-1013 were traced while tuning the cost")),
+                       note="seeds 2000-2019: 1000-1013 were traced while tuning the cost; "
+                            "start B's w_Op 5 came after a run on 2000-2019, so seeds "
+                            "3000-3019 re-check it: 20/20, 6.27 ± 2.40 s "
+                            "(benchmarks/cpu/diff_drive_push_box_B_mujoco_seed3000.json)")),
 )
 
 
