@@ -62,7 +62,12 @@ from mppi_gym.robots import attach_robot
 from mppi_gym.robots.mobile import COLLISION
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.costs import box_distance, contact_normal_force, wrap_angle
-from mppi_gym.tasks.rewards import EpisodeReward, PushReward, PushRewardWeights
+from mppi_gym.tasks.rewards import (
+    EpisodeReward,
+    PushReward,
+    PushRewardWeights,
+    push_alignment,
+)
 
 ARENA = 2.5  # the floor spans [-ARENA, ARENA]^2 [m]
 Pose = tuple[float, float, float]  # x, y, yaw [m, m, rad]
@@ -369,10 +374,9 @@ class MobilePushTask(Task):
         body = data.body("object")
         xaxis = body.xmat.reshape(3, 3)[:, 0]
         robot_rel, goal_rel = robot - body.xpos[:2], goal[:2] - body.xpos[:2]
-        cos_alpha = float(robot_rel @ goal_rel) / (
-            float(np.linalg.norm(robot_rel) * np.linalg.norm(goal_rel)) + 1e-6)
         yaw = math.atan2(float(xaxis[1]), float(xaxis[0]))
-        return {"approach": float(np.linalg.norm(robot_rel)), "align": cos_alpha + 1.0,
+        return {"approach": float(np.linalg.norm(robot_rel)),
+                "align": push_alignment(robot_rel, goal_rel),
                 "push": float(np.linalg.norm(goal_rel)),
                 "yaw": abs(float(yaw_error(yaw, float(goal[2]), self.symmetry))),
                 "height": 0.0}

@@ -41,7 +41,12 @@ from mppi_gym.settings import MjxSettings, MPPIConfig, PlannerSettings, WarpSett
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive
 from mppi_gym.tasks.costs import wrap_angle
-from mppi_gym.tasks.rewards import EpisodeReward, PushReward, PushRewardWeights
+from mppi_gym.tasks.rewards import (
+    EpisodeReward,
+    PushReward,
+    PushRewardWeights,
+    push_alignment,
+)
 
 # Goal poses (x, y, yaw) on the table, in the robot's base frame [m, m, rad].
 POSES: dict[int, tuple[float, float, float]] = {1: (0.45, 0.15, 0.0), 2: (0.55, 0.12, np.pi / 2)}
@@ -235,10 +240,8 @@ class PandaPushTask(Task):
         body = data.body("object")
         xaxis = body.xmat.reshape(3, 3)[:, 0]
         robot_rel, goal_rel = tip[:2] - body.xpos[:2], goal[:2] - body.xpos[:2]
-        cos_alpha = float(robot_rel @ goal_rel) / (
-            float(np.linalg.norm(robot_rel) * np.linalg.norm(goal_rel)) + 1e-6)
         return {"approach": float(np.linalg.norm(tip - body.xpos)),
-                "align": cos_alpha + 1.0,
+                "align": push_alignment(robot_rel, goal_rel),
                 "push": float(np.linalg.norm(goal_rel)),
                 "yaw": abs(self.yaw_error(float(np.arctan2(xaxis[1], xaxis[0])), goal)),
                 "height": abs(float(tip[2]) - OBJECT_HALF_HEIGHT)}

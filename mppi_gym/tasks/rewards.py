@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 __all__ = ["EpisodeReward", "GoalReward", "GoalRewardWeights", "PushReward", "PushRewardWeights",
-           "goal_reward", "goal_reward_terms"]
+           "goal_reward", "goal_reward_terms", "push_alignment"]
 
 
 def _check_weights(weights: Any) -> None:
@@ -213,6 +213,18 @@ class PushRewardWeights:
 
 # The distances of a push whose potentials PushReward weighs (PushRewardWeights fields).
 PUSH_DISTANCES = ("approach", "align", "push", "yaw", "height")
+
+
+def push_alignment(tool_rel: np.ndarray, goal_rel: np.ndarray) -> float:
+    """The push reward's ``align`` distance, ``cos(alpha) + 1`` (0 with the tool right behind
+    the object as seen from the goal, 2 in front), of the planner's ``push_align`` term.
+
+    Args:
+        tool_rel: (2,) tool - object in xy [m].
+        goal_rel: (2,) goal - object in xy [m].
+    """
+    norms = float(np.linalg.norm(tool_rel) * np.linalg.norm(goal_rel))
+    return float(tool_rel @ goal_rel) / (norms + 1e-6) + 1.0
 
 
 class PushReward(EpisodeReward):
