@@ -7,7 +7,10 @@ Reads what the runs wrote and runs nothing itself:
 
 - ``DIR/<task>/episodes.json``: ``mppi-gym compare ID --agents mppi,sb3:...,brax:...
   --episodes N --out DIR/<task>`` (every agent on seeds 0..N-1 of the registered id through
-  the one evaluation loop; success is the task's own whatever reward an agent was trained on);
+  the one evaluation loop; success is the task's own whatever reward an agent was trained on).
+  ``<task>`` is a folder of :data:`TASKS`: an id and its task options, e.g. ``omni_push_box_B``
+  for OmniPushBox with ``--env-kwarg "start='B'"`` (the compare run and the training runs
+  of a folder must have been made with its options);
 - the training report of each RL agent there: ``report.json`` beside an SB3 ``model.zip``
   (``scripts/train_sb3.py``), ``<stem>.json`` beside a Brax ``.npz`` (``scripts/train_brax.py``);
 - ``DIR/runs/*/report.json``: every SB3 training attempt, kept whether it learned or not, for
@@ -22,16 +25,38 @@ import math
 import statistics
 import sys
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from mppi_gym.agents.sb3_training import CurvePoint, plot_curve
 from mppi_gym.bench.report import mean_std
 
-TASKS = {"mppi_gym/PointNav-v0": "point_nav", "mppi_gym/PandaReach-v0": "panda_reach",
-         "mppi_gym/PandaPush-v0": "panda_push", "mppi_gym/OmniPushBox-v0": "omni_push_box",
-         "mppi_gym/OmniPushSphere-v0": "omni_push_sphere",
-         "mppi_gym/DiffDrivePushBox-v0": "diff_drive_push_box"}
+# folder under DIR -> (id, task options of its compare run and training runs)
+TASKS: dict[str, tuple[str, dict[str, Any]]] = {
+    "point_nav": ("mppi_gym/PointNav-v0", {}), "panda_reach": ("mppi_gym/PandaReach-v0", {}),
+    "panda_push": ("mppi_gym/PandaPush-v0", {}),
+    "omni_push_box": ("mppi_gym/OmniPushBox-v0", {}),
+    "omni_push_box_B": ("mppi_gym/OmniPushBox-v0", {"start": "B"}),
+    "omni_push_sphere": ("mppi_gym/OmniPushSphere-v0", {}),
+    "diff_drive_push_box": ("mppi_gym/DiffDrivePushBox-v0", {}),
+    "diff_drive_push_box_B": ("mppi_gym/DiffDrivePushBox-v0", {"start": "B"})}
+REWARD_OPTIONS = ("reward", "reward_weights")  # a training run's env_kwargs beside the task's
+
+
+def task_title(env_id: str, options: dict[str, Any]) -> str:
+    """``mppi_gym/OmniPushBox-v0, start='B'``: the id and its task options."""
+    return ", ".join([env_id, *(f"{k}={v!r}" for k, v in sorted(options.items()))])
+
+
+def folder_of(env_id: str, env_kwargs: dict[str, Any]) -> str:
+    """The folder of TASKS for a run of ``env_id`` made with ``env_kwargs`` (reward options
+    aside); a SystemExit naming the id and options where TASKS has none."""
+    options = {k: v for k, v in env_kwargs.items() if k not in REWARD_OPTIONS}
+    for folder, (tid, topts) in TASKS.items():
+        if tid == env_id and topts == options:
+            return folder
+    raise SystemExit(f"error: no folder in TASKS for {task_title(env_id, options)}: add one")
 
 
 def stat(values: list[Any], digits: int = 2) -> str:
@@ -117,7 +142,7 @@ def attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
         doc = json.loads(report.read_text())
         t = doc["training"]
         hp = t["hyperparameters"]
-        out[doc["env_id"]].append({
+        out[folder_of(doc["env_id"], t.get("env_kwargs") or {})].append({
             "run": report.parent.name + (f" (resumed at {t['resumed_steps']:,} steps)"
                                          if t.get("resumed_from") else ""),
             "algo": t["algo"], "entry": t["entry"],
@@ -151,7 +176,7 @@ def curve_points(curve: list[dict[str, Any]]) -> list[CurvePoint]:
 
 
 def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[str, Any]]],
-             dates: dict[str, str], halted: list[tuple[str, list[str]]] = ()) -> str:
+             dates: dict[str, str], halted: Sequence[tuple[str, list[str]]] = ()) -> str:
     lines = ["# MPPI against RL baselines on the same ids and seeds", "",
              "Written by `python scripts/rl_results.py benchmarks/rl` from the runs' own JSON "
              "(see its docstring); do not edit by hand. Every agent of a task ran the same "
@@ -161,8 +186,8 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
              "episodes; time to success over the successful ones (n); control effort = "
              "mean((a / a_max)^2) per step, 0 idle and 1 at the limits; act time on the "
              "machine of the compare run.", ""]
-    for env_id, rows in tasks.items():
-        lines += [f"## {env_id}", "", f"Compare run: {dates[env_id]}.", "",
+    for folder, rows in tasks.items():
+        lines += [f"## {task_title(*TASKS[folder])}", "", f"Compare run: {dates[folder]}.", "",
                   "| agent | success | time to success [s] | final goal distance [m] (push: the "
                   "object's) | "
                   "contact steps | control effort | act p50 / p99 [ms] | trained on | "
@@ -192,9 +217,10 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
               "| task | run | algorithm (rl-zoo3 entry) | reward | features | envs × "
               "gradient steps | steps | wall [min] | best at | model | last |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for env_id, runs in tried.items():
+    for folder, runs in tried.items():
         for a in runs:
-            lines.append(f"| {env_id.split('/')[1]} | {a['run']} | {a['algo']} ({a['entry']}) | "
+            task = task_title(*TASKS[folder]).split("/")[1]
+            lines.append(f"| {task} | {a['run']} | {a['algo']} ({a['entry']}) | "
                          f"{a['reward']} | {a['features'] or '-'} | {a['n_envs']} × "
                          f"{a['gradient_steps']} | {a['timesteps']:,} | {a['wall_s'] / 60:.0f} "
                          f"| {a['best_steps']:,} | {a['successes']}/{a['episodes']} | "
@@ -217,24 +243,30 @@ def main(argv: list[str] | None = None) -> int:
     root: Path = args.root
     tasks: dict[str, list[dict[str, Any]]] = {}
     dates: dict[str, str] = {}
-    for env_id, name in TASKS.items():
-        report = root / name / "episodes.json"
+    for folder, (env_id, options) in TASKS.items():
+        report = root / folder / "episodes.json"
         if report.exists():
             doc = json.loads(report.read_text())
             if not doc["complete"]:
                 raise SystemExit(f"error: {report} is not complete ({doc['stopped']})")
-            tasks[env_id] = agent_rows(doc)
-            dates[env_id] = f"{doc['date']}, {doc['machine']['cpu']}, `{doc['command']}`"
+            if (doc["env_id"], doc.get("env_kwargs") or {}) != (env_id, options):
+                raise SystemExit(f"error: {report} is a run of "
+                                 f"{task_title(doc['env_id'], doc.get('env_kwargs') or {})}, "
+                                 f"but {folder} is {task_title(env_id, options)}")
+            tasks[folder] = agent_rows(doc)
+            dates[folder] = f"{doc['date']}, {doc['machine']['cpu']}, `{doc['command']}`"
     if not tasks:
         raise SystemExit(f"error: no <task>/episodes.json under {root}; run mppi-gym compare")
     tried = attempts(root)
-    for env_id, runs in tried.items():
-        plot_curve({a["run"]: curve_points(a["curve"]) for a in runs},
-                   root / TASKS[env_id] / "curves.png", title=f"{env_id}: SB3 learning curves")
+    for folder, runs in tried.items():
+        plot_curve({a["run"]: curve_points(a["curve"]) for a in runs}, root / folder / "curves.png",
+                   title=f"{task_title(*TASKS[folder])}: SB3 learning curves")
     (root / "RESULTS.md").write_text(markdown(tasks, tried, dates, stopped(root)))
-    (root / "results.json").write_text(json.dumps({"tasks": tasks, "attempts": {
-        k: [{kk: vv for kk, vv in a.items() if kk != "curve"} for a in v]
-        for k, v in tried.items()}}, indent=1) + "\n")
+    titled = {folder: task_title(*TASKS[folder]) for folder in TASKS}  # the id, start=...
+    (root / "results.json").write_text(json.dumps({
+        "tasks": {titled[k]: v for k, v in tasks.items()},
+        "attempts": {titled[k]: [{kk: vv for kk, vv in a.items() if kk != "curve"} for a in v]
+                     for k, v in tried.items()}}, indent=1) + "\n")
     print(f"wrote {root / 'RESULTS.md'} and results.json")
     return 0
 

@@ -65,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reward-weight", type=hyperparameter, action="append", default=[],
                    metavar="KEY=VALUE", help="a shaped-reward weight over the task's, e.g. "
                    "contact=10 (repeatable)")
+    p.add_argument("--env-kwarg", type=hyperparameter, action="append", default=[],
+                   metavar="KEY=VALUE", help="a task option for gym.make, e.g. start=B "
+                   "(repeatable; recorded in the report, so evaluate with the same)")
     p.add_argument("--features", default=None, choices=sorted(FEATURE_MAPS),
                    help="the policy sees the observation through this feature map")
     p.add_argument("--n-envs", type=int, default=1,
@@ -99,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
                 entry=args.entry, overrides=overrides, eval_every=args.eval_every,
                 eval_episodes=args.eval_episodes, shaping_gamma=args.shaping_gamma,
                 reward_weights=dict(args.reward_weight) or None,
+                env_options=dict(args.env_kwarg) or None,
                 features=args.features, n_envs=args.n_envs,
                 wall_limit_s=args.wall_limit, resume=args.resume, progress=show)
     label = f"{args.algo} {run.entry.split(':')[1]}, reward={args.reward}" + (

@@ -624,6 +624,25 @@ def test_a_wall_limit_stops_training_and_still_saves(tmp_path):
         train(NAV, "SAC", "shaped", 100, tmp_path, wall_limit_s=0)
 
 
+def test_task_options_reach_every_world_of_a_run(tmp_path, monkeypatch):
+    made = []
+    real_make = gym.make
+
+    def make(env_id, **kwargs):
+        made.append(kwargs)
+        return real_make(env_id, **kwargs)
+
+    monkeypatch.setattr(gym, "make", make)
+    run = train(BOX, "SAC", "shaped", 16, tmp_path, eval_every=16, eval_episodes=1,
+                overrides={"learning_starts": 8, "batch_size": 8}, features="mobile_push",
+                env_options={"start": "B", "max_episode_steps": 4})
+    assert run.env_kwargs["start"] == "B" and run.env_kwargs["reward"] == "shaped"
+    # the probe, the training world and the learning curve's world
+    assert len(made) >= 3 and all(k.get("start") == "B" for k in made)
+    with pytest.raises(ValueError, match=r"env_options \['reward'\] set the reward"):
+        train(BOX, "SAC", "shaped", 10, tmp_path, env_options={"reward": "cost"})
+
+
 def test_reward_weights_over_the_tasks_are_checked(tmp_path):
     with pytest.raises(ValueError, match=r"unknown shaped-reward weights \['contakt'\]"):
         train(REACH, "SAC", "shaped", 10, tmp_path, reward_weights={"contakt": 10.0})

@@ -42,3 +42,19 @@ def test_train_brax_reports_like_the_mppi_runs(tmp_path):
     assert doc["config"]["num_envs"] == 8 and doc["layouts"] == 2
     assert doc["summary"]["episodes"] == 2 and [e["seed"] for e in doc["episodes"]] == [0, 1]
     assert doc["progress"] and doc["progress"][0]["step"] == 0
+
+
+def test_rl_results_keeps_start_poses_apart(tmp_path):
+    results = _load("rl_results")
+    box = "mppi_gym/OmniPushBox-v0"
+    assert results.folder_of(box, {"reward": "shaped", "reward_weights": {}}) == "omni_push_box"
+    assert results.folder_of(box, {"start": "B", "reward": "shaped"}) == "omni_push_box_B"
+    with pytest.raises(SystemExit, match=r"no folder in TASKS for .*start='C'"):
+        results.folder_of(box, {"start": "C"})
+    # a compare run in the wrong folder: its options are not the folder's
+    (tmp_path / "omni_push_box_B").mkdir()
+    (tmp_path / "omni_push_box_B" / "episodes.json").write_text(json.dumps(
+        {"complete": True, "env_id": box, "env_kwargs": {}, "episodes": [], "agents": []}))
+    with pytest.raises(SystemExit, match=r"is a run of mppi_gym/OmniPushBox-v0, but "
+                                         r"omni_push_box_B is mppi_gym/OmniPushBox-v0, start='B'"):
+        results.main([str(tmp_path)])

@@ -36,74 +36,14 @@ from mppi_gym.agents.baselines import (
     stats_path,
 )
 from mppi_gym.agents.sb3_features import FeatureObservation, feature_map
+from mppi_gym.agents.sb3_zoo import DEFAULT_ENTRIES, ZOO_ENTRIES, ZooEntry, zoo_entry
 from mppi_gym.evaluation import run_episodes
 
-__all__ = ["EVAL_SEED", "TRAIN_SEED", "ZOO_ENTRIES", "CurvePoint", "TrainRun", "ZooEntry",
-           "plot_curve", "train", "zoo_entry"]
+__all__ = ["DEFAULT_ENTRIES", "EVAL_SEED", "TRAIN_SEED", "ZOO_ENTRIES", "CurvePoint", "TrainRun",
+           "ZooEntry", "plot_curve", "train", "zoo_entry"]
 
 EVAL_SEED = 10_000  # the learning curve's episodes: seeds 10 000, 10 001, ...
 TRAIN_SEED = 1_000_000  # training episodes come from seed TRAIN_SEED + the run's seed on
-
-
-@dataclasses.dataclass(frozen=True)
-class ZooEntry:
-    """One entry of rl-zoo3's hyperparameter files, as this package uses it.
-
-    Attributes:
-        algo: the algorithm (:data:`~mppi_gym.agents.baselines.ALGORITHMS`).
-        source: the file and entry in rl-zoo3 2.9.2, and what was left out of it.
-        kwargs: the algorithm's constructor arguments (``policy_kwargs`` included).
-        norm_obs, norm_reward: ``VecNormalize`` of observations / rewards (rl-zoo3's
-            ``normalize``; observations are always normalised here).
-    """
-
-    algo: str
-    source: str
-    kwargs: Mapping[str, Any]
-    norm_obs: bool = True
-    norm_reward: bool = False
-
-
-_HER = ("; HerReplayBuffer and MultiInputPolicy left out (the observation is a flat Box, not a "
-        "GoalEnv dict)")
-ZOO_ENTRIES: dict[str, ZooEntry] = {
-    # Reaching a goal with a small MLP: the zoo's FetchReach / PandaReach (panda-gym) settings.
-    "SAC:FetchReach-v1": ZooEntry(
-        "SAC", "rl-zoo3 2.9.2 hyperparams/sac.yml FetchReach-v1" + _HER,
-        {"buffer_size": 1_000_000, "ent_coef": "auto", "batch_size": 256, "gamma": 0.95,
-         "learning_rate": 1e-3, "learning_starts": 1000,
-         "policy_kwargs": {"net_arch": [64, 64]}}, True, True),
-    "TQC:PandaReach-v1": ZooEntry(
-        "TQC", "rl-zoo3 2.9.2 hyperparams/tqc.yml PandaReach-v1" + _HER,
-        {"buffer_size": 1_000_000, "ent_coef": "auto", "batch_size": 256, "gamma": 0.95,
-         "learning_rate": 1e-3, "learning_starts": 1000,
-         "policy_kwargs": {"net_arch": [64, 64], "n_critics": 1}}, True, True),
-    # The zoo's MuJoCo locomotion defaults: SB3's defaults plus these.
-    "SAC:HalfCheetah-v4": ZooEntry(
-        "SAC", "rl-zoo3 2.9.2 hyperparams/sac.yml HalfCheetah-v4 (&mujoco-defaults); "
-        "observations normalised (the entry does not normalise)", {"learning_starts": 10_000}),
-    "TQC:HalfCheetah-v4": ZooEntry(
-        "TQC", "rl-zoo3 2.9.2 hyperparams/tqc.yml HalfCheetah-v4 (&mujoco-defaults); "
-        "observations normalised (the entry does not normalise)", {"learning_starts": 10_000}),
-    "PPO:Ant-v4": ZooEntry(
-        "PPO", "rl-zoo3 2.9.2 hyperparams/ppo.yml Ant-v4 (&mujoco-defaults: normalize true, "
-        "SB3's defaults)", {}, True, True),
-}
-DEFAULT_ENTRIES = {"SAC": "SAC:FetchReach-v1", "TQC": "TQC:PandaReach-v1", "PPO": "PPO:Ant-v4"}
-
-
-def zoo_entry(algo: str, name: str | None = None) -> ZooEntry:
-    """The entry ``name`` (``"ALGO:ENV"`` or ``"ENV"``) of :data:`ZOO_ENTRIES` for ``algo``, or
-    the algorithm's default entry; a ValueError naming the entries there are."""
-    if name is None:
-        if algo not in DEFAULT_ENTRIES:
-            raise ValueError(f"no rl-zoo3 entry for {algo}; entries: {', '.join(ZOO_ENTRIES)}")
-        return ZOO_ENTRIES[DEFAULT_ENTRIES[algo]]
-    key = name if ":" in name else f"{algo}:{name}"
-    if key not in ZOO_ENTRIES or ZOO_ENTRIES[key].algo != algo:
-        raise ValueError(f"no rl-zoo3 entry {name!r} for {algo}; entries: "
-                         f"{', '.join(k for k in ZOO_ENTRIES if k.startswith(algo + ':'))}")
-    return ZOO_ENTRIES[key]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,7 +79,7 @@ class TrainRun:
     entry: str
     hyperparameters: dict[str, Any]
     reward: str
-    env_kwargs: dict[str, Any]  # the world's reward options (``gym.make(env_id, **...)``)
+    env_kwargs: dict[str, Any]  # ``gym.make(env_id, **env_kwargs)``: reward and task options
     timesteps: int
     seed: int
     max_episode_steps: int | None
@@ -218,6 +158,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
           eval_every: int = 10_000, eval_episodes: int = 20, shaping_gamma: float | None = None,
           features: str | None = None, n_envs: int = 1, wall_limit_s: float | None = None,
           reward_weights: Mapping[str, float] | None = None,
+          env_options: Mapping[str, Any] | None = None,
           resume: str | os.PathLike[str] | None = None,
           progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
@@ -244,6 +185,9 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             seconds have passed; ``trained_steps`` says how far it got. None: no limit.
         reward_weights: fields of the task's shaped-reward weights over its own (e.g.
             ``{"contact": 10.0}``); recorded in ``env_kwargs``. Only with ``reward="shaped"``.
+        env_options: the task's own ``gym.make`` options for every world of the run, its
+            evaluations' included (e.g. ``{"start": "B"}``); recorded in ``env_kwargs``. The
+            reward is set by ``reward`` and ``reward_weights``, not here.
         resume: a checkpoint of :func:`save_checkpoint` (``model.zip`` or ``last.zip`` of an
             earlier run of the same id, reward and feature map) to go on training:
             its weights, optimiser state and observation statistics are loaded and
@@ -263,14 +207,19 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     torch.set_num_threads(1)
     zoo = zoo_entry(algo, entry)
     hyper = {**zoo.kwargs, **(overrides or {})}
-    probe = gym.make(env_id, reward=reward)
+    options = dict(env_options or {})
+    clash = sorted({"reward", "reward_weights"} & set(options))
+    if clash:
+        raise ValueError(f"env_options {clash} set the reward: use the reward and "
+                         "reward_weights arguments")
+    probe = gym.make(env_id, reward=reward, **options)
     weights = probe.unwrapped.reward_weights  # type: ignore[attr-defined]
     fmap = (feature_map(features, probe.unwrapped.task)  # type: ignore[attr-defined]
             if features is not None else None)
     max_steps = probe.spec.max_episode_steps if probe.spec is not None else None
     probe.close()
     gamma = float(hyper.get("gamma", 0.99))  # SB3's default discount
-    env_kwargs: dict[str, Any] = {"reward": reward}
+    env_kwargs: dict[str, Any] = {**options, "reward": reward}
     if reward_weights and weights is None:
         raise ValueError(f"reward_weights {dict(reward_weights)} need reward='shaped', got "
                          f"reward={reward!r}")
