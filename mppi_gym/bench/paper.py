@@ -234,7 +234,11 @@ EXPERIMENTS: tuple[Experiment, ...] = (
                "K = 300, T = 8; success within 5 cm and 0.17 rad, no obstacle contact",
                _mobile(6, "omni_push_box", "mppi_gym/OmniPushBox-v0", 2000,
                        {"A": _s(9.66, 0.84, "5 runs"), "B": _s(12.84, 0.564, "5 runs")},
-                       note="seeds 2000-2019: 1000-1019 were traced while tuning the cost")),
+                       note="seeds 2000-2019: 1000-1019 were traced while tuning the cost; "
+                            "T 20 came after seed 2018 of a T 16 run on 2000-2019 stalled, so "
+                            "seeds 3000-3019 re-check it: A 20/20, 2.75 ± 0.50 s; B 20/20, "
+                            "4.19 ± 0.89 s (benchmarks/cpu/omni_push_box_<A|B>_mujoco_seed3000"
+                            ".json)")),
     Experiment(7, "Omnidirectional base rolls a sphere between two walls",
                "K = 300, T = 8; wall contacts allowed",
                _mobile(7, "omni_push_sphere", "mppi_gym/OmniPushSphere-v0", 1000,
