@@ -21,6 +21,7 @@ import socket
 import subprocess
 import sys
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -54,7 +55,7 @@ def main() -> int:
         serve += ["--engine-option", f"nthread={args.nthread}"]
     server = subprocess.Popen(serve)
     env = gym.make(args.id)
-    task = env.unwrapped.task
+    task = env.unwrapped.task  # type: ignore[attr-defined]
     config = task.mppi if args.samples is None else dataclasses.replace(
         task.mppi, num_samples=args.samples)
     settings = task.planner.engine(args.engine)
@@ -63,7 +64,9 @@ def main() -> int:
     agent = MPPIAgent(task, config, engine=args.engine, settings=settings)
 
     # the observations (and where episodes start) from the direct agent's own episodes
-    observations, starts, seed = [], [], 0
+    observations: list[np.ndarray] = []
+    starts: list[bool] = []
+    seed = 0
     while len(observations) < args.steps:
         obs, _ = env.reset(seed=seed)
         agent.reset()
@@ -99,7 +102,7 @@ def main() -> int:
             actions.append(plan.action.astype(np.float32))
         return rtt, server_act, server_s, actions
 
-    blocks = []
+    blocks: list[dict[str, Any]] = []
     try:
         with BridgeClient(address, timeout_s=10.0) as client:
             client.hello(timeout_s=300.0)

@@ -78,6 +78,7 @@ class MppiBridgeNode(Node):
         while rclpy.ok():
             with self.new_obs:
                 self.new_obs.wait_for(lambda: self.obs is not None and self.obs[0] > last[0])
+                assert self.obs is not None  # what wait_for waited for
                 stamp, obs = self.obs
             last[0] = stamp
             try:
