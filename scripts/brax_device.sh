@@ -39,8 +39,9 @@
 #     NUM_EVAL_ENVS=4 LAYOUTS=2 EPISODES=2 POLICY_LAYERS=16 VALUE_LAYERS=16 \
 #     WALL_S=100000 LIMIT_S=100000 bash scripts/brax_device.sh /tmp/brax_check
 # (TIMESTEPS, NUM_ENVS, DISCOUNTING, WALL_S, LIMIT_S and LAYOUTS set both tasks; POINT_NAV_* and
-# PANDA_REACH_* set one.) REWARD_WEIGHTS="contact=10 ..." sets shaped-reward weights over the
-# tasks' own (both tasks; POINT_NAV_REWARD_WEIGHTS / PANDA_REACH_REWARD_WEIGHTS one;
+# PANDA_REACH_* set one; TASKS="point_nav" or "panda_reach" runs one task only.)
+# REWARD_WEIGHTS="contact=10 ..." sets shaped-reward weights over the tasks' own (both tasks;
+# POINT_NAV_REWARD_WEIGHTS / PANDA_REACH_REWARD_WEIGHTS one;
 # train_brax.py --reward-weight), as train_sb3.py --reward-weight does; by default PointNav's
 # own weights, and PandaReach's with the clearance term of its SAC runs. PANDA_REACH_FEATURES
 # (default reach_links) sets PandaReach's feature map.
@@ -94,8 +95,15 @@ main() {
   } | tee "$LOG"
 
   status=0
+  local tasks=" ${TASKS:-point_nav panda_reach} " task  # TASKS="point_nav": a shorter round
+  for task in $tasks; do
+    case $task in point_nav|panda_reach) ;;
+      *) echo "error: TASKS: unknown task '$task'; the tasks: point_nav panda_reach" >&2
+         return 2 ;;
+    esac
+  done
   # PointNav: 3 DOF, 5 sphere-cylinder pairs (MJX: by the cylinder's SDF), 1 physics step per step.
-  run_task point_nav mppi_gym/PointNav-v0 point_nav \
+  [[ $tasks == *" point_nav "* ]] && run_task point_nav mppi_gym/PointNav-v0 point_nav \
     "${POINT_NAV_TIMESTEPS:-${TIMESTEPS:-60000000}}" "${POINT_NAV_NUM_ENVS:-${NUM_ENVS:-4096}}" \
     "${POINT_NAV_DISCOUNTING:-${DISCOUNTING:-0.99}}" \
     "${POINT_NAV_WALL_S:-${WALL_S:-120}}" "${POINT_NAV_LIMIT_S:-${LIMIT_S:-175}}" \
@@ -103,7 +111,8 @@ main() {
   # PandaReach: 7 DOF, 15 capsules against 5 spheres, 2 physics steps per control step.
   # The input and reward of the SB3 SAC runs past 90 % (benchmarks/NOTES.md): the arm's gaps to
   # the obstacles, and the clearance term within 5 cm.
-  run_task panda_reach mppi_gym/PandaReach-v0 "${PANDA_REACH_FEATURES:-reach_links}" \
+  [[ $tasks == *" panda_reach "* ]] && run_task panda_reach mppi_gym/PandaReach-v0 \
+    "${PANDA_REACH_FEATURES:-reach_links}" \
     "${PANDA_REACH_TIMESTEPS:-${TIMESTEPS:-20000000}}" "${PANDA_REACH_NUM_ENVS:-${NUM_ENVS:-2048}}" \
     "${PANDA_REACH_DISCOUNTING:-${DISCOUNTING:-0.97}}" \
     "${PANDA_REACH_WALL_S:-${WALL_S:-175}}" "${PANDA_REACH_LIMIT_S:-${LIMIT_S:-235}}" \
