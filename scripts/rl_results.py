@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mppi_gym.agents.sb3_training import CurvePoint, plot_curve
+from mppi_gym.agents.sb3_training import REWARD_KWARGS, CurvePoint, plot_curve
 from mppi_gym.bench.report import mean_std
 
 # folder under DIR -> (id, task options of its compare run and training runs)
@@ -41,7 +41,6 @@ TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     "omni_push_sphere": ("mppi_gym/OmniPushSphere-v0", {}),
     "diff_drive_push_box": ("mppi_gym/DiffDrivePushBox-v0", {}),
     "diff_drive_push_box_B": ("mppi_gym/DiffDrivePushBox-v0", {"start": "B"})}
-REWARD_OPTIONS = ("reward", "reward_weights")  # a training run's env_kwargs beside the task's
 
 
 def task_title(env_id: str, options: dict[str, Any]) -> str:
@@ -52,7 +51,7 @@ def task_title(env_id: str, options: dict[str, Any]) -> str:
 def folder_of(env_id: str, env_kwargs: dict[str, Any]) -> str:
     """The folder of TASKS for a run of ``env_id`` made with ``env_kwargs`` (reward options
     aside); a SystemExit naming the id and options where TASKS has none."""
-    options = {k: v for k, v in env_kwargs.items() if k not in REWARD_OPTIONS}
+    options = {k: v for k, v in env_kwargs.items() if k not in REWARD_KWARGS}
     for folder, (tid, topts) in TASKS.items():
         if tid == env_id and topts == options:
             return folder

@@ -39,11 +39,12 @@ from mppi_gym.agents.sb3_features import FeatureObservation, feature_map
 from mppi_gym.agents.sb3_zoo import DEFAULT_ENTRIES, ZOO_ENTRIES, ZooEntry, zoo_entry
 from mppi_gym.evaluation import run_episodes
 
-__all__ = ["DEFAULT_ENTRIES", "EVAL_SEED", "TRAIN_SEED", "ZOO_ENTRIES", "CurvePoint", "TrainRun",
-           "ZooEntry", "plot_curve", "train", "zoo_entry"]
+__all__ = ["DEFAULT_ENTRIES", "EVAL_SEED", "REWARD_KWARGS", "TRAIN_SEED", "ZOO_ENTRIES",
+           "CurvePoint", "TrainRun", "ZooEntry", "plot_curve", "train", "zoo_entry"]
 
 EVAL_SEED = 10_000  # the learning curve's episodes: seeds 10 000, 10 001, ...
 TRAIN_SEED = 1_000_000  # training episodes come from seed TRAIN_SEED + the run's seed on
+REWARD_KWARGS = ("reward", "reward_weights")  # the gym.make options train() sets itself
 
 
 @dataclasses.dataclass(frozen=True)
@@ -208,7 +209,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     zoo = zoo_entry(algo, entry)
     hyper = {**zoo.kwargs, **(overrides or {})}
     options = dict(env_options or {})
-    clash = sorted({"reward", "reward_weights"} & set(options))
+    clash = sorted(set(REWARD_KWARGS) & set(options))
     if clash:
         raise ValueError(f"env_options {clash} set the reward: use the reward and "
                          "reward_weights arguments")
