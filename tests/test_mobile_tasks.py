@@ -142,6 +142,39 @@ def test_push_cost_extensions():
     env.close()
 
 
+def test_goal_term_needs_position_and_yaw_within_the_tolerance():
+    """The goal term costs w_g per step unless the box is within 0.9 x the position *and* the
+    yaw tolerance (modulo a quarter turn); a task whose success is a region refuses it."""
+    env = gym.make("mppi_gym/OmniPushBox-v0")
+    u = env.unwrapped
+    task = u.task
+    w = task.weights.outside_goal
+    assert w > 0
+
+    def term(offset, dyaw):
+        env.reset(seed=0)
+        qpos, qvel = u.data.qpos.copy(), np.zeros(u.model.nv)
+        adr = u.model.joint("object").qposadr[0]
+        qpos[adr:adr + 2] = task.goal[:2] + np.asarray(offset)
+        yaw = task.goal[2] + dyaw
+        qpos[adr + 3:adr + 7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        u.set_state(qpos, qvel)
+        return env.step(np.zeros(3))[4]["cost_outside_goal"]
+
+    tol, yaw_tol = task.position_tol, task.yaw_tol
+    assert term((0.0, 0.0), 0.0) == 0.0
+    assert term((0.0, 0.8 * tol), 0.8 * yaw_tol) == 0.0
+    assert term((0.95 * tol, 0.0), 0.0) == pytest.approx(w)  # a success, but not the margin
+    assert term((0.0, 0.0), 0.95 * yaw_tol) == pytest.approx(w)
+    assert term((0.0, 0.0), math.pi / 2) == 0.0  # a square after a quarter turn
+    assert term((2 * tol, 0.0), 0.0) == pytest.approx(w)
+    sphere = gym.make("mppi_gym/OmniPushSphere-v0").unwrapped.task
+    with pytest.raises(ValueError, match="outside_goal must be 0"):
+        gym.make("mppi_gym/OmniPushSphere-v0",
+                 weights=dataclasses.replace(sphere.weights, outside_goal=1.0))
+    env.close()
+
+
 def test_obstacle_contact_fails_the_box_task():
     env = gym.make("mppi_gym/OmniPushBox-v0")
     u = env.unwrapped

@@ -12,11 +12,12 @@ The cost is the paper's for mobile pushing (eq. mobile_push)::
     C = w_t ||p_R - p_O|| + w_Op ||p_G - p_O|| + w_Or |psi_O - psi_G|
         + w_a (cos(alpha) + 1) min(1, ||p_G - p_O|| / r_a) + w_c sum F_obst
         + w_cl sum_obst max(0, 1 - d_O / m) + w_clR sum_obst max(0, 1 - d_R / m)
+        + w_g [object not within 0.9 x the success tolerance of position and yaw]
 
 with alpha the angle between (p_R - p_O) and (p_G - p_O). A square box looks the same after a
 quarter turn, so its yaw error is taken modulo pi/2 in the cost and the metrics alike.
 
-Two changes to the paper's cost, each made after runs failed (benchmarks/NOTES.md):
+Three changes to the paper's cost, each made after runs failed (benchmarks/NOTES.md):
 
 - Within ``approach_radius`` (r_a) of the goal the alignment term fades: the direction to the
   goal is undefined at the goal and swings as the object moves the last centimetres, so the
@@ -32,6 +33,11 @@ Two changes to the paper's cost, each made after runs failed (benchmarks/NOTES.m
   a square footprint overstates its reach by up to 0.1 m at the sides: with that weight on, a
   robot had to go round the box past an obstacle and stalled instead (benchmarks/NOTES.md).
   Both weights are 0 where touching is allowed.
+- The goal term w_g is new: a step cost that only rollouts ending the step inside the success
+  tolerance escape (0.9 x position and yaw tolerance together, so that neither is traded for
+  the other). The distance term's pull is the same at 6 cm as at 1 m, and a few millimetres of
+  it weigh less than the noise of the other terms: a box aligned 5.5 cm from the goal stayed
+  there. 0 where the task has no such tolerance (``goal_region``).
 
 Shaped reward for RL (``gym.make(id, reward="shaped")``,
 :class:`~mppi_gym.tasks.rewards.PushReward`, :data:`MOBILE_PUSH_REWARD`): per step
@@ -70,6 +76,7 @@ from mppi_gym.tasks.rewards import (
 )
 
 Pose = tuple[float, float, float]  # x, y, yaw [m, m, rad]
+GOAL_MARGIN = 0.9  # the goal term's share of the success tolerance (w_g)
 # The shaped reward's weights (module docstring); the tool's height does not apply to a robot
 # on the floor.
 MOBILE_PUSH_REWARD = PushRewardWeights(approach=2.0, align=1.0, push=10.0, yaw=2.0, height=0.0,
@@ -87,6 +94,7 @@ class MobilePushWeights:
     collision: float = 10.0  # w_c, per newton of obstacle contact force
     clearance: float = 0.0  # w_cl: object to obstacles, at zero gap (not the paper's term)
     robot_clearance: float = 0.0  # w_clR: robot to obstacles, at zero gap (not the paper's)
+    outside_goal: float = 0.0  # w_g: per step outside the success tolerance (not the paper's)
 
 
 def yaw_error(yaw: Any, goal_yaw: Any, symmetry: int) -> Any:
@@ -203,6 +211,9 @@ class MobilePushTask(Task):
         self.start = start
         self.goal = self.check_goal(self.default_goal if goal is None else goal)
         super().__init__(**kwargs)
+        if self.goal_region is not None and self.weights.outside_goal:
+            raise ValueError(f"{type(self).__name__}: weights.outside_goal must be 0: its "
+                             "success is a goal_region, not a tolerance the goal term can use")
 
     def check_goal(self, goal: Any) -> np.ndarray:
         """``goal`` as a (3,) array; a ValueError says why a goal cannot be reached."""
@@ -250,6 +261,13 @@ class MobilePushTask(Task):
         halves = jnp.asarray([ob.half[:2] for ob in self.obstacles])
         obj_radius = (math.hypot(*self.obj_size[:2]) if self.obj == "box"
                       else self.obj_size[0])
+        yaw_err = jnp.abs(yaw_error(yaw, goal[2], self.symmetry))
+        # Within GOAL_MARGIN of the success tolerance (position and yaw together, so that one
+        # is not traded for the other): a step cost that only rollouts reaching it escape.
+        inside = goal_dist < GOAL_MARGIN * self.position_tol
+        if self.yaw_tol is not None:
+            inside = inside & (yaw_err < GOAL_MARGIN * self.yaw_tol)
+
         def intrusion(points: jax.Array, radius: float) -> jax.Array:
             gaps = box_distance(points, centres, halves) - radius
             return jnp.maximum(0.0, 1.0 - gaps / self.clearance_margin).sum(-1)
@@ -257,11 +275,12 @@ class MobilePushTask(Task):
         return {
             "robot_to_object": w.robot_to_object * robot_dist,
             "object_to_goal": w.object_to_goal * goal_dist,
-            "object_yaw": w.object_yaw * jnp.abs(yaw_error(yaw, goal[2], self.symmetry)),
+            "object_yaw": w.object_yaw * yaw_err,
             "push_align": w.push_align * (cos_alpha + 1.0) * fade,
             "collision": w.collision * force,
             "clearance": w.clearance * intrusion(obj, obj_radius),
             "robot_clearance": w.robot_clearance * intrusion(robot, self.robot_radius),
+            "outside_goal": w.outside_goal * (1.0 - inside),
         }
 
     # ------------------------------------------------------------------ episodes

@@ -23,8 +23,10 @@ beside it, stayed there until the time limit: going round the box takes longer t
 horizon sees, so no rollout shows the repositioning paying off. With 0.64 s (T 16) most of
 those episodes (tuning seeds 100-118, start A) finish, but one in 20 held-out episodes still
 ended with the box a few centimetres off the goal *sideways* and the robot beside it (start A,
-seed 2018: 6.4 cm); with 0.8 s it goes round and pushes the last centimetres. The runs are in
-benchmarks/NOTES.md.
+seed 2018: 6.4 cm); with 0.8 s it goes round and pushes the last centimetres. Not every
+stall is of the horizon: 2 of 120 episodes at T 20 ended with the box aligned a few
+millimetres outside the position tolerance, which the goal term w_g (see
+:class:`OmniBoxWeights`) is for. The runs are in benchmarks/NOTES.md.
 
 Observation (26,): qpos (box free joint 7 + robot x, y, yaw), qvel (6 + 3), goal (x, y, yaw).
 """
@@ -73,11 +75,17 @@ class OmniBoxWeights(MobilePushWeights):
       obstacle 1, where every rollout that went round paid more clearance cost than the
       alignment it gained; without it both succeed, and obstacle contact is still the
       contact-force term's to prevent.
+    - w_g = 2 (new): at T 20, 2 of 120 episodes (start A seed 8, start B seed 14, both with
+      agent seed 0) ended with the box aligned 5.4-5.5 cm from the goal, the robot circling
+      it; with the goal term both succeed (2.7 and 2.8 s), as do tuning seeds 100-105 of
+      both starts. A precision term on the distance alone (20 min(d, 0.1)) had been tried
+      before and traded the yaw for the position.
     """
 
     robot_to_object: float = 1.0
     object_to_goal: float = 5.0
     clearance: float = 5.0
+    outside_goal: float = 2.0
 
 
 class OmniPushBoxTask(MobilePushTask):
