@@ -181,10 +181,12 @@ def run_record(env_id: str, env_kwargs: dict[str, Any], agent: Any,
                results: Sequence[EpisodeResult]) -> dict[str, Any]:
     """What one run of MPPI on ``env_id`` reports: engine and its settings, MPPI settings, the
     planner's model options, physics steps per control step and randomization ranges, the
-    summary and every episode (``mppi-gym run --json``)."""
+    summary and every episode (``mppi-gym run --json``); ``cost_weights``: the planner's
+    task's weights, which the other settings do not show."""
     planner = agent.task.planner
     return results_record(
         env_id, results, env_kwargs=env_kwargs, engine=agent.engine_name,
+        cost_weights=dataclasses.asdict(agent.task.weights),
         engine_settings=dataclasses.asdict(agent.engine.settings),
         config=dataclasses.asdict(agent.config),
         planner_model={"options": dict(planner.options), "compiler": dict(planner.compiler),

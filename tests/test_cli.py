@@ -15,6 +15,7 @@ from mppi_gym.agents import MPPIConfig
 from mppi_gym.bench.report import check_output_path
 from mppi_gym.cli import main
 from mppi_gym.evaluation import episode_differences
+from mppi_gym.tasks.panda_push import PushWeights
 
 POINT_NAV = ["run", "mppi_gym/PointNav-v0", "--engine", "mujoco"]
 
@@ -209,6 +210,7 @@ def test_env_kwargs_reach_the_env(tmp_path):
     report = json.loads(path.read_text())
     assert report["env_kwargs"] == {"goal_pose": 2, "success_cost": 5.0}
     assert report["planner_model"]["substeps"] == 2  # the task's own
+    assert report["cost_weights"] == dataclasses.asdict(PushWeights())  # the task's defaults
     # A success threshold of 5.0 is met as soon as the block settles.
     assert report["episodes"][0]["is_success"]
 
