@@ -172,6 +172,25 @@ def test_import_refuses_a_run_with_other_settings_and_writes_nothing(tmp_path, c
     assert "panda_reach_mujoco_kdefault.json" in text and "refused" in text
 
 
+def test_import_refuses_a_run_made_with_other_cost_weights(tmp_path):
+    # OmniPushBox gained its goal term (w_g) after runs with w_g = 0 were committed: their MPPI
+    # and engine settings are the same as the new runs', so only the weights tell them apart.
+    record = json.loads((ROOT / "benchmarks" / "cpu" / "omni_push_box_A_mujoco.json")
+                        .read_text())
+    weights = paper_runs.task_weights(record["env_id"], record["env_kwargs"])
+    assert weights["outside_goal"] > 0
+    record["cost_weights"] = dict(weights, outside_goal=0.0)
+    stale = tmp_path / "stale.json"
+    stale.write_text(json.dumps(record))
+    with pytest.raises(paper_runs.ImportRefused,
+                       match=r"cost weight outside_goal 0.0 != 2.0 \(the task's now\)"):
+        paper_runs.import_file(stale, tmp_path / "out")
+    assert not (tmp_path / "out" / "runs").exists()
+    record["cost_weights"] = weights
+    stale.write_text(json.dumps(record))
+    assert len(paper_runs.import_file(stale, tmp_path / "out")) == 1
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--only", "9_nothing"], "error: unknown row '9_nothing'; rows are experiment numbers"),
     (["--quick", "--out", str(reproduce.DEFAULT_OUT)], "error: --quick never writes to"),

@@ -96,19 +96,27 @@ def task_options(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
 
 
 @functools.lru_cache(maxsize=64)
-def _defaults(env_id: str, options: str) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+def _defaults(env_id: str, options: str
+              ) -> tuple[dict[str, Any], dict[str, dict[str, Any]], dict[str, Any]]:
     from mppi_gym.envs import make_task
 
     task = make_task(env_id, **json.loads(options))
     engines = {name: norm(dataclasses.asdict(task.planner.engine(name)))
                for name in ("mujoco", "mjx", "warp")}
-    return norm(dataclasses.asdict(task.mppi)), engines
+    return norm(dataclasses.asdict(task.mppi)), engines, norm(dataclasses.asdict(task.weights))
 
 
 def task_defaults(env_id: str, env_kwargs: Mapping[str, Any]
                   ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """The task's MPPI settings and each engine's settings now, as JSON (built once)."""
-    return _defaults(env_id, json.dumps(norm(task_options(env_kwargs)), sort_keys=True))
+    config, engines, _ = _defaults(env_id, json.dumps(norm(task_options(env_kwargs)),
+                                                      sort_keys=True))
+    return config, engines
+
+
+def task_weights(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The task's cost weights now, as JSON (what a run records as ``cost_weights``)."""
+    return _defaults(env_id, json.dumps(norm(task_options(env_kwargs)), sort_keys=True))[2]
 
 
 def resolve_settings(row: PaperRow, engine: str, samples: int | None = None,
@@ -177,6 +185,11 @@ def check_record(record: Mapping[str, Any], s: RunSettings) -> list[str]:
         for key, want in engines.get(s.engine, {}).items():
             if key not in MACHINE_ONLY and key in recorded and recorded[key] != want:
                 out.append(f"{s.engine} {key} {recorded[key]} != {want} (the task's now)")
+        # A run made before a cost term changed has the same settings as one made after it.
+        weights = norm(record.get("cost_weights") or {})
+        for key, want in task_weights(s.env_id, s.env_kwargs).items():
+            if key in weights and weights[key] != want:
+                out.append(f"cost weight {key} {weights[key]} != {want} (the task's now)")
     if record.get("complete") is False:
         out.append(f"incomplete ({record.get('stopped') or 'still running or stopped'})")
     seeds = [e.get("seed") for e in record.get("episodes") or []]
