@@ -177,3 +177,57 @@ def test_mppi_reaches_for_the_cube():
     env.close()
     assert info["cost_robot_to_object"] < 0.5 * first, info
     assert not info["unstable"] and info["table_contact_count"] == 0
+
+
+def _hand_over_cost(task, offsets, width: float, held: bool) -> np.ndarray:
+    """The planner's step cost of the cube resting on table 1 at ``goal + (d, 0, 0)`` for each
+    d in ``offsets``, the hand pointing down and square to it, the arm at home, nothing moving:
+    held (the hand's point at the cube's centre, the fingers ``width`` apart) or let go (the
+    hand open, RETREAT above it)."""
+    import jax.numpy as jnp
+
+    from mppi_gym.engines.base import Trajectory
+    from mppi_gym.robots import PANDA_HOME
+    from mppi_gym.tasks.mobile_pick_place import GRIPPER_OPEN, RETREAT
+
+    model = task.spec().compile()
+    n = len(offsets)
+    data = np.zeros((n, 1, model.nsensordata))
+    qpos = np.zeros((n, 1, model.nq))
+    for i, name in enumerate(MOBILE_MANIPULATOR_JOINTS[3:10]):
+        qpos[:, 0, model.joint(f"robot/{name}").qposadr[0]] = PANDA_HOME[i]
+
+    def put(sensor, value):
+        data[:, 0, task.layout.slice(sensor)] = value
+
+    cube = np.asarray(task.goal) + np.outer(offsets, [1.0, 0.0, 0.0])
+    put("object_pos", cube)
+    put("ee_pos", cube if held else cube + np.array([0.0, 0.0, RETREAT]))
+    put("ee_xaxis", [1.0, 0.0, 0.0])
+    put("object_xaxis", [1.0, 0.0, 0.0])
+    put("ee_zaxis", [0.0, 0.0, -1.0])
+    put("gripper_width", width if held else GRIPPER_OPEN)
+    traj = Trajectory(jnp.asarray(qpos), jnp.zeros((n, 1, model.nv)), jnp.asarray(data),
+                      task.layout)
+    return np.asarray(task.total_cost(traj, jnp.zeros((n, 1, model.nu)),
+                                      jnp.asarray(task.goal)))[:, 0]
+
+
+@pytest.mark.parametrize("width", [0.035, 0.05])  # a cube 1.5 sigma small, the nominal one
+def test_a_held_cube_is_drawn_in_and_let_go_at_the_goal(width):
+    """The hand-over from holding to letting go has no barrier: carried in on the table from
+    6 cm to 1 cm the held cube's cost falls at every millimetre (with the bonus too small for
+    the pay for holding it gave up, the cube was held 3.7-5 cm short for the rest of the
+    episode), and from 2 cm on, letting it go costs less than holding it; 10 cm out, holding
+    it costs less than letting it go."""
+    from mppi_gym.tasks.mobile_pick_place import POSITION_TOL
+
+    task = gym.make(ENV_ID).unwrapped.task
+    offsets = np.arange(0.06, 0.0095, -0.001)
+    held = _hand_over_cost(task, offsets, width, held=True)
+    assert np.all(np.diff(held) < 0), dict(zip(offsets.round(3), held.round(3), strict=True))
+    inside = offsets[offsets <= POSITION_TOL - 0.01]
+    released = _hand_over_cost(task, inside, width, held=False)
+    assert np.all(released < held[offsets <= POSITION_TOL - 0.01])
+    far = _hand_over_cost(task, [0.1], width, held=True)
+    assert far < _hand_over_cost(task, [0.1], width, held=False)

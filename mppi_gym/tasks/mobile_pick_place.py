@@ -30,7 +30,8 @@ paid for closing on a cube between its fingers and charged for closing anywhere 
 open hand costs nothing, so that approaching the cube never costs more (a cost that asked an
 open hand near the cube to close would hold the hand off it). Once the cube is at the goal the
 hand is no longer drawn to it but 0.1 m away, and opens; the bonus ``w_at exp(..)`` pays for
-what the hand gives up there and draws the cube the last centimetres. ``p_G'`` is the goal
+what the hand gives up there and draws the cube the last centimetres (it is large enough that
+a held cube's cost falls all the way in: no barrier before the hand-over). ``p_G'`` is the goal
 raised along a cone, ``z_G + (max(z_G, 0.4) + 0.1 - z_G) min(d_xy / 0.3, 1)`` with d_xy the
 cube's horizontal distance from the goal: a carried cube is lifted 0.1 m above the tables and
 comes down onto the goal from above rather than being dragged into a table's side (where the
@@ -123,8 +124,14 @@ class PickPlaceWeights:
     - robot_to_object (w_t) 6 per m: with 2 the hand hovered 5-10 cm off the cube for seconds
       (a centimetre nearer was worth less than the spread of the other terms over the samples);
       with 6 it reaches the cube within a second.
-    - object_to_goal (w_Op) 4 per m, at_goal (w_at) 1: a held cube's progress, and the bonus
-      (a well 5 cm wide) at the goal outweighs the hand's lost pay for closing and the retreat.
+    - object_to_goal (w_Op) 4 per m: a held cube's progress.
+    - at_goal (w_at) 4: the bonus (a well 5 cm wide) at the goal must grow faster, as a held
+      cube nears the goal, than the hand's pay for closing on it falls (the switch ``placed``
+      turns that pay into a charge over the last centimetres): with 1 the cost of a held cube
+      rose from 4 to 2.5 cm, and the cube was held on the table 3.7-5 cm short until the
+      episode ended (3 of seeds 300-305 at K 256, 2 of seeds 200-205 at K 1024). With 4 the
+      held cube's cost falls all the way in for a cube down to 3.5 cm wide (1.5 sigma of the
+      size randomization small), and a cube let go costs less than one held from 2.7 cm on.
     - retreat (w_r) 2 per m: a placed cube is let go and left; the hand stays off it.
     - gripper 1 (per full closing): closing on a cube between the fingers is worth more than
       the noise in the arm's pose terms.
@@ -143,7 +150,7 @@ class PickPlaceWeights:
 
     robot_to_object: float = 6.0
     object_to_goal: float = 4.0
-    at_goal: float = 1.0
+    at_goal: float = 4.0
     retreat: float = 2.0
     gripper: float = 1.0
     ee_orientation: float = 3.0
