@@ -220,9 +220,9 @@ def test_a_held_cube_is_drawn_in_and_let_go_at_the_goal(width):
     the pay for holding it gave up, the cube was held 3.7-5 cm short for the rest of the
     episode), and from 2 cm on, letting it go costs less than holding it; 10 cm out, holding
     it costs less than letting it go."""
-    from mppi_gym.tasks.mobile_pick_place import POSITION_TOL
+    from mppi_gym.tasks.mobile_pick_place import POSITION_TOL, MobilePickPlaceTask
 
-    task = gym.make(ENV_ID).unwrapped.task
+    task = MobilePickPlaceTask()  # the registered id's defaults
     offsets = np.arange(0.06, 0.0095, -0.001)
     held = _hand_over_cost(task, offsets, width, held=True)
     assert np.all(np.diff(held) < 0), dict(zip(offsets.round(3), held.round(3), strict=True))

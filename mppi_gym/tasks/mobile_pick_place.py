@@ -129,9 +129,9 @@ class PickPlaceWeights:
       cube nears the goal, than the hand's pay for closing on it falls (the switch ``placed``
       turns that pay into a charge over the last centimetres): with 1 the cost of a held cube
       rose from 4 to 2.5 cm, and the cube was held on the table 3.7-5 cm short until the
-      episode ended (3 of seeds 300-305 at K 256, 2 of seeds 200-205 at K 1024). With 4 the
-      held cube's cost falls all the way in for a cube down to 3.5 cm wide (1.5 sigma of the
-      size randomization small), and a cube let go costs less than one held from 2.7 cm on.
+      episode ended (benchmarks/NOTES.md). With 4 the held cube's cost falls all the way in
+      for a cube down to 3.5 cm wide (1.5 sigma of the size randomization small), and a cube
+      let go costs less than one held from 2.7 cm on.
     - retreat (w_r) 2 per m: a placed cube is let go and left; the hand stays off it.
     - gripper 1 (per full closing): closing on a cube between the fingers is worth more than
       the noise in the arm's pose terms.
