@@ -30,14 +30,13 @@ paid for closing on a cube between its fingers and charged for closing anywhere 
 open hand costs nothing, so that approaching the cube never costs more (a cost that asked an
 open hand near the cube to close would hold the hand off it). Once the cube is at the goal the
 hand is no longer drawn to it but 0.1 m away, and opens; the bonus ``w_at exp(..)`` pays for
-what the hand gives up there and draws the cube the last centimetres (it is large enough that
-a held cube's cost falls all the way in: no barrier before the hand-over). ``p_G'`` is the goal
-raised along a cone, ``z_G + (max(z_G, 0.4) + 0.1 - z_G) min(d_xy / 0.3, 1)`` with d_xy the
-cube's horizontal distance from the goal: a carried cube is lifted 0.1 m above the tables and
-comes down onto the goal from above rather than being dragged into a table's side (where the
-straight line leads). ``F_table`` is read from a contact sensor on an invisible copy of each
-table that collides with the robot only (the cube rests on the visible one), so the cube's
-weight on a table is never a collision.
+what the hand gives up there (so that a held cube's cost falls all the way in) and draws the
+cube the last centimetres. ``p_G'`` is the goal raised along a cone, ``z_G + (max(z_G, 0.4) +
+0.1 - z_G) min(d_xy / 0.3, 1)`` with d_xy the cube's horizontal distance from the goal: a
+carried cube is lifted 0.1 m above the tables and comes down onto the goal from above rather
+than being dragged into a table's side (where the straight line leads). ``F_table`` is read
+from a contact sensor on an invisible copy of each table that collides with the robot only
+(the cube rests on the visible one), so the cube's weight on a table is never a collision.
 
 The paper gives no weights for this task; those of :class:`PickPlaceWeights` are chosen here,
 each with its reason. The cube (5 cm, 0.15 kg) has its mass and friction drawn +-30 % and its
@@ -124,14 +123,11 @@ class PickPlaceWeights:
     - robot_to_object (w_t) 6 per m: with 2 the hand hovered 5-10 cm off the cube for seconds
       (a centimetre nearer was worth less than the spread of the other terms over the samples);
       with 6 it reaches the cube within a second.
-    - object_to_goal (w_Op) 4 per m: a held cube's progress.
-    - at_goal (w_at) 4: the bonus (a well 5 cm wide) at the goal must grow faster, as a held
-      cube nears the goal, than the hand's pay for closing on it falls (the switch ``placed``
-      turns that pay into a charge over the last centimetres): with 1 the cost of a held cube
-      rose from 4 to 2.5 cm, and the cube was held on the table 3.7-5 cm short until the
-      episode ended (benchmarks/NOTES.md). With 4 the held cube's cost falls all the way in
-      for a cube down to 3.5 cm wide (1.5 sigma of the size randomization small), and a cube
-      let go costs less than one held from 2.7 cm on.
+    - object_to_goal (w_Op) 4 per m: a held cube's progress. at_goal (w_at) 4: the bonus (a
+      well 5 cm wide) must grow faster, as a held cube nears the goal, than ``placed`` turns
+      the hand's pay for closing into a charge; with 1 a held cube's cost rose from 4 to 2.5
+      cm and the cube was held 3.7-5 cm short (NOTES.md); with 4 it falls all the way in for
+      a cube down to 3.5 cm wide, and letting go costs less than holding from 2.7 cm in.
     - retreat (w_r) 2 per m: a placed cube is let go and left; the hand stays off it.
     - gripper 1 (per full closing): closing on a cube between the fingers is worth more than
       the noise in the arm's pose terms.
