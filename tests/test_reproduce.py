@@ -172,6 +172,21 @@ def test_import_refuses_a_run_with_other_settings_and_writes_nothing(tmp_path, c
     assert "panda_reach_mujoco_kdefault.json" in text and "refused" in text
 
 
+def test_import_with_dry_run_checks_and_writes_nothing(tmp_path, capsys):
+    source = ROOT / "benchmarks" / "cpu" / "omni_push_box_A_mujoco.json"
+    out = tmp_path / "out"
+    assert reproduce.main(["--import", str(source), "--dry-run", "--out", str(out)]) == 0
+    assert "would import" in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())
+    stale = json.loads(source.read_text())
+    stale["config"]["num_samples"] += 1
+    (tmp_path / "stale.json").write_text(json.dumps(stale))
+    assert reproduce.main(["--import", str(tmp_path / "stale.json"), "--dry-run",
+                           "--out", str(out)]) == 2
+    assert "error: cannot import" in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())
+
+
 def test_import_refuses_a_run_made_with_other_cost_weights(tmp_path):
     # OmniPushBox gained its goal term (w_g) after runs with w_g = 0 were committed: their MPPI
     # and engine settings are the same as the new runs', so only the weights tell them apart.

@@ -299,8 +299,10 @@ def _belongs(row: PaperRow, record: Mapping[str, Any]) -> bool:
 
 def import_file(path: str | os.PathLike[str], out: Path, rows: Sequence[PaperRow] | None = None,
                 samples: int | None = None, force: bool = False,
-                refusals: Callable[[dict[str, Any]], None] | None = None) -> list[Path]:
-    """Import the committed run(s) in ``path`` as rows' runs under ``out``; the files written.
+                refusals: Callable[[dict[str, Any]], None] | None = None,
+                write: bool = True) -> list[Path]:
+    """Import the committed run(s) in ``path`` as rows' runs under ``out``; the files written
+    (``write=False``: the files it would write, with the same checks, and nothing written).
 
     Every run in the file must be one of a row's (of ``rows``, default all; a run of no row
     in ``rows`` is skipped when ``rows`` is given), by :func:`check_record` against that row
@@ -358,6 +360,7 @@ def import_file(path: str | os.PathLike[str], out: Path, rows: Sequence[PaperRow
         raise ImportRefused("; ".join(problems))
     if not plans:
         raise ImportRefused(f"{shown}: no run in it is one of the rows asked for")
-    for target, document in plans:
-        write_json(target, document)
+    if write:
+        for target, document in plans:
+            write_json(target, document)
     return [t for t, _ in plans]

@@ -124,7 +124,7 @@ def _imports(args: argparse.Namespace, rows: Sequence[Any], out: Path,
     for path in args.imports:
         try:
             written = import_file(path, out, rows if args.only else None, args.samples,
-                                  args.force, refusals.add)
+                                  args.force, refusals.add, write=not args.dry_run)
         except ImportRefused as err:
             errors.append(f"error: cannot import {err}")
             continue
@@ -132,8 +132,9 @@ def _imports(args: argparse.Namespace, rows: Sequence[Any], out: Path,
             errors.append(f"error: {err}")
             continue
         refusals.clear(display_path(path))
+        verb = "would import" if args.dry_run else "imported"
         for target in written:
-            print(f"imported {display_path(path)} -> {display_path(target)}", file=sys.stderr)
+            print(f"{verb} {display_path(path)} -> {display_path(target)}", file=sys.stderr)
     return errors
 
 
@@ -204,7 +205,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         print("\ninterrupted: the finished runs are kept", file=sys.stderr)
         code = 130
     if args.dry_run:
-        return code
+        for line in errors:
+            print(line, file=sys.stderr)
+        return code or (2 if errors else 0)
     refusals.save()
     results = write_tables(out, refusals.entries, args.quick)
     lines = [ln for e in results["experiments"] for r in e["rows"] for ln in r["lines"]]
