@@ -67,12 +67,29 @@ def reward_text(training: dict[str, Any]) -> str:
     """The training reward, with the shaped reward's potential discount (and its clearance
     term where one was on)."""
     weights = (training.get("env_kwargs") or {}).get("reward_weights")
-    reward = str(training.get("reward"))
+    return reward_label(str(training.get("reward")), weights)
+
+
+def reward_label(reward: str, weights: dict[str, Any] | None) -> str:
+    """``shaped (potential γ 1, clearance 1 within 0.05 m)``: a reward option and its weights."""
     if not weights:
         return reward
     extra = (f", clearance {weights['clearance']:g} within {weights['clearance_margin']:g} m"
              if weights.get("clearance") else "")
     return f"{reward} (potential γ {weights['gamma']:g}{extra})"
+
+
+def brax_training(doc: dict[str, Any]) -> dict[str, Any]:
+    """What a ``scripts/train_brax.py`` report says of its training. Reports written before the
+    reward option existed trained on ``-cost`` and did not record their step count, whose
+    last learning-curve point is then taken."""
+    steps = doc.get("train_steps") or doc["progress"][-1]["step"]
+    return {"algo": "Brax PPO", "reward": reward_label(doc.get("reward", "cost"),
+                                                      doc.get("reward_weights")),
+            "features": doc.get("features"), "timesteps": steps, "resumed_steps": 0,
+            "wall_s": doc["train_s"],
+            "steps_per_s": doc.get("train_steps_per_s", steps / doc["train_s"]),
+            "device": doc["machine"].get("gpu") or doc["machine"]["cpu"]}
 
 
 def training_of(agent: dict[str, Any]) -> dict[str, Any]:
@@ -90,10 +107,13 @@ def training_of(agent: dict[str, Any]) -> dict[str, Any]:
         raise SystemExit(f"error: {agent['label']}: no training report at {report}; "
                          "results without their training budget are not reported")
     doc = json.loads(report.read_text())
+    shown = str(report.relative_to(Path.cwd()) if report.is_relative_to(Path.cwd()) else report)
+    if agent["kind"] == "brax":
+        return {"report": shown, **brax_training(doc), "date": doc["date"],
+                "command": doc["command"]}
     t = doc["training"]
     device = doc["machine"].get("gpu") or doc["machine"]["cpu"]
-    return {"report": str(report.relative_to(Path.cwd()) if report.is_relative_to(Path.cwd())
-                          else report),
+    return {"report": shown,
             "algo": t.get("algo", "PPO"), "reward": reward_text(t),
             "features": t.get("features"),
             "timesteps": t.get("trained_steps") or t.get("timesteps"),
@@ -155,6 +175,28 @@ def attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
+def brax_attempts(root: Path) -> dict[str, list[dict[str, Any]]]:
+    """Every Brax PPO training run under ``root/runs`` (``*/brax_ppo_*.json``), by task: budget,
+    device, the success on seeds 0-99 and the learning curve of Brax's own evaluations."""
+    out: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for report in sorted(root.glob("runs/*/brax_ppo_*.json")):
+        doc = json.loads(report.read_text())
+        config = doc["config"]
+        curve = [{"steps": p["step"], "success_rate": p.get("eval/episode_success", math.nan),
+                  "mean_return": p["eval/episode_reward"],
+                  "std_return": p.get("eval/episode_reward_std", math.nan),
+                  "wall_s": p.get("wall_s", math.nan)} for p in doc["progress"]]
+        out[folder_of(doc["env_id"], doc.get("env_kwargs") or {})].append({
+            "run": f"{report.parent.name}/{report.name}", **brax_training(doc),
+            "num_envs": config["num_envs"], "layouts": doc.get("layouts"),
+            "stopped_on_wall_budget": doc.get("stopped_on_wall_budget", False),
+            "best_curve_success": max((p["success_rate"] for p in curve
+                                       if not math.isnan(p["success_rate"])), default=None),
+            "successes": doc["summary"]["successes"], "episodes": doc["summary"]["episodes"],
+            "curve": curve, "command": doc["command"]})
+    return out
+
+
 def stopped(root: Path) -> list[tuple[str, list[str]]]:
     """The stopped attempts under ``root/stopped``: each log's name and one line of it (why and
     where it was stopped, from the ``#`` header under the command, and its last curve point)."""
@@ -174,8 +216,38 @@ def curve_points(curve: list[dict[str, Any]]) -> list[CurvePoint]:
     return [CurvePoint(**{k: p.get(k, math.nan) for k in fields}) for p in curve]
 
 
+def minutes(seconds: float) -> str:
+    """Minutes, with a decimal under ten."""
+    return f"{seconds / 60:.1f}" if seconds < 600 else f"{seconds / 60:.0f}"
+
+
+def brax_lines(braxed: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """The table of every Brax PPO attempt."""
+    lines = ["## Every Brax PPO training attempt", "",
+             "Brax PPO on the task's MJX copy (`scripts/train_brax.py`). Success on seeds 0-99 "
+             "of the Gymnasium world through the one evaluation loop; the best of Brax's own "
+             "evaluations during training (its evaluation envs, the training layouts) beside it. "
+             "Wall time is training's, JIT compilation included. Curves: "
+             "`<task>/brax_curves.png`.", "",
+             "| task | run | reward | features | envs | steps | wall [min] | steps/s | device "
+             "| success | best during training |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for folder, runs in braxed.items():
+        task = task_title(*TASKS[folder]).split("/")[1]
+        for a in runs:
+            stop = " (wall budget)" if a["stopped_on_wall_budget"] else ""
+            best = ("-" if a["best_curve_success"] is None
+                    else f"{100 * a['best_curve_success']:.0f} %")
+            lines.append(f"| {task} | {a['run']} | {a['reward']} | {a['features'] or '-'} | "
+                         f"{a['num_envs']} | {a['timesteps']:,}{stop} | {minutes(a['wall_s'])} "
+                         f"| {a['steps_per_s']:,.0f} | {a['device']} | "
+                         f"{a['successes']}/{a['episodes']} | {best} |")
+    lines.append("")
+    return lines
+
+
 def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[str, Any]]],
-             dates: dict[str, str], halted: Sequence[tuple[str, list[str]]] = ()) -> str:
+             dates: dict[str, str], halted: Sequence[tuple[str, list[str]]] = (),
+             braxed: dict[str, list[dict[str, Any]]] | None = None) -> str:
     lines = ["# MPPI against RL baselines on the same ids and seeds", "",
              "Written by `python scripts/rl_results.py benchmarks/rl` from the runs' own JSON "
              "(see its docstring); do not edit by hand. Every agent of a task ran the same "
@@ -200,8 +272,9 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
                                                      if t["features"] else "")
                 resumed = (f" (resumed at {t['resumed_steps']:,}; the wall time is after it)"
                            if t.get("resumed_steps") else "")
+                rate = (f" ({t['steps_per_s']:,.0f} steps/s)" if r["kind"] == "brax" else "")
                 compute = (f"{t['algo']}, {t['timesteps']:,} steps{resumed}, "
-                           f"{t['wall_s'] / 60:.0f} min on {t['device']}")
+                           f"{minutes(t['wall_s'])} min{rate} on {t['device']}")
             else:
                 trained, compute = "-", "-"
             lines.append(f"| {r['agent']} | {r['successes']}/{r['episodes']} | "
@@ -230,6 +303,8 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
                   "command and learning curve, `stopped/<log>`):", ""]
         lines += [f"- `{name}`: {' '.join(text)}" for name, text in halted]
         lines.append("")
+    if braxed:
+        lines += brax_lines(braxed)
     return "\n".join(lines)
 
 
@@ -260,12 +335,21 @@ def main(argv: list[str] | None = None) -> int:
     for folder, runs in tried.items():
         plot_curve({a["run"]: curve_points(a["curve"]) for a in runs}, root / folder / "curves.png",
                    title=f"{task_title(*TASKS[folder])}: SB3 learning curves")
-    (root / "RESULTS.md").write_text(markdown(tasks, tried, dates, stopped(root)))
+    braxed = brax_attempts(root)
+    for folder, runs in braxed.items():
+        plot_curve({a["run"]: curve_points(a["curve"]) for a in runs},
+                   root / folder / "brax_curves.png",
+                   title=f"{task_title(*TASKS[folder])}: Brax PPO learning curves",
+                   success_label="success [%] (Brax's evaluation envs)")
+    (root / "RESULTS.md").write_text(markdown(tasks, tried, dates, stopped(root), braxed))
     titled = {folder: task_title(*TASKS[folder]) for folder in TASKS}  # the id, start=...
     (root / "results.json").write_text(json.dumps({
         "tasks": {titled[k]: v for k, v in tasks.items()},
         "attempts": {titled[k]: [{kk: vv for kk, vv in a.items() if kk != "curve"} for a in v]
-                     for k, v in tried.items()}}, indent=1) + "\n")
+                     for k, v in tried.items()},
+        "brax_attempts": {titled[k]: [{kk: vv for kk, vv in a.items() if kk != "curve"}
+                                      for a in v] for k, v in braxed.items()}},
+        indent=1) + "\n")
     print(f"wrote {root / 'RESULTS.md'} and results.json")
     return 0
 

@@ -317,9 +317,11 @@ def _resumed(algo: str, path: str | os.PathLike[str], venv: Any, *, env_id: str,
 
 
 def plot_curve(runs: Mapping[str, TrainRun | Sequence[CurvePoint]],
-               path: str | os.PathLike[str], title: str = "") -> None:
+               path: str | os.PathLike[str], title: str = "",
+               success_label: str | None = None) -> None:
     """Success rate and return against training steps of each run (label -> a run or its
-    curve), as PNG."""
+    curve), as PNG; ``success_label``: the success axis's label where the curve's episodes are
+    not SB3's (seeds EVAL_SEED+)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -332,7 +334,8 @@ def plot_curve(runs: Mapping[str, TrainRun | Sequence[CurvePoint]],
         steps = [p.steps for p in curve]
         ax_s.plot(steps, [100 * p.success_rate for p in curve], marker=".", label=label)
         ax_r.plot(steps, [p.mean_return for p in curve], marker=".", label=label)
-    ax_s.set(xlabel="training steps", ylabel=f"success [%] (seeds {EVAL_SEED}+)", ylim=(-3, 103))
+    ax_s.set(xlabel="training steps", ylabel=success_label or f"success [%] (seeds {EVAL_SEED}+)",
+             ylim=(-3, 103))
     ax_r.set(xlabel="training steps", ylabel="return (training reward)")
     for ax in (ax_s, ax_r):
         ax.grid(alpha=0.3)
