@@ -247,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "iterations=4 or device=cpu for warp (see mppi_gym.settings)")
     run.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
                      help="a field of the task's PlannerSettings over its own, e.g. "
-                          "substeps=1: the planner's physics steps per control step")
+                          "substeps=1 (the planner's physics steps per control step) or "
+                          "options.iterations=4 (one MjOption field of its model copies)")
     add_realtime_arguments(run)
     add_viewer_arguments(run)
     run.set_defaults(func=cmd_run)

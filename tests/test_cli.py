@@ -132,6 +132,10 @@ def no_warp(monkeypatch):
         ([*POINT_NAV, "--engine-option", "nthread"], "'nthread' is not KEY=VALUE"),
         ([*POINT_NAV, "--planner-option", "substep=1"],
          "--planner-option: PlannerSettings has no field 'substep'; valid fields: options"),
+        ([*POINT_NAV, "--planner-option", "substeps.x=1"],
+         "PlannerSettings.substeps is not a mapping, so it takes substeps=VALUE"),
+        ([*POINT_NAV, "--planner-option", "options.iteration=4"],
+         "'iteration' is not a field of mujoco.MjOption"),
         ([*POINT_NAV, "--planner-option", "substeps=0"],
          "PlannerSettings.substeps must be a positive int or None, got 0"),
         (["run", "mppi_gym/PandaPush-v0", "--env-kwarg", "goal_pose"],
@@ -223,6 +227,14 @@ def test_planner_options_reach_the_planners_copies_and_the_report(tmp_path):
     report = json.loads(path.read_text())
     assert report["planner_model"] == {"options": {"iterations": 10, "ls_iterations": 10},
                                        "compiler": {"fusestatic": True}, "substeps": 1}
+    # one entry of a mapping over the task's others
+    assert main(["run", "mppi_gym/PandaPush-v0", "--episodes", "1", "--samples", "16",
+                 "--env-kwarg", "max_episode_steps=3", "--planner-option", "options.iterations=4",
+                 "--planner-option", "options.tolerance=1e-6", "--engine", "mujoco",
+                 "--json", str(path)]) == 0
+    report = json.loads(path.read_text())
+    assert report["planner_model"]["options"] == {"iterations": 4, "ls_iterations": 10,
+                                                  "tolerance": 1e-6}
 
 
 def test_point_nav_runs_give_the_committed_results(tmp_path):

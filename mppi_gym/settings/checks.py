@@ -3,6 +3,7 @@ types, Literal values) and :func:`replace_from_strings` (``KEY=VALUE`` into type
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import functools
 import types
@@ -138,7 +139,9 @@ def _convert(text: str, hint: Any, where: str) -> Any:
 def replace_from_strings(base: T, items: Sequence[str]) -> T:
     """``base`` (a settings object) with ``KEY=VALUE`` strings applied, typed by its fields.
 
-    Example: ``replace_from_strings(WarpSettings(), ["iterations=5", "fused_tree=0"])``.
+    Example: ``replace_from_strings(WarpSettings(), ["iterations=5", "fused_tree=0"])``; a
+    mapping field takes one entry at a time over its current ones, e.g.
+    ``replace_from_strings(planner, ["options.iterations=4"])``.
 
     Raises:
         ValueError: an item that is not KEY=VALUE, an unknown key (the message lists the valid
@@ -153,8 +156,25 @@ def replace_from_strings(base: T, items: Sequence[str]) -> T:
         key = key.strip()
         if not sep or not key:
             raise ValueError(f"{item!r} is not KEY=VALUE")
+        key, dot, entry = key.partition(".")
         if key not in names:
             raise ValueError(f"{cls.__name__} has no field {key!r}; valid fields: "
                              f"{', '.join(names)}")
+        if dot:  # one entry of a mapping field, e.g. options.iterations=4
+            if get_origin(hints[key]) not in (Mapping, dict) or not entry:
+                raise ValueError(f"{item!r}: {cls.__name__}.{key} is not a mapping, so it "
+                                 f"takes {key}=VALUE, not {key}.NAME=VALUE")
+            mapping = dict(changes.get(key, getattr(base, key)))
+            mapping[entry] = _literal(value.strip())
+            changes[key] = mapping
+            continue
         changes[key] = _convert(value.strip(), hints[key], f"{cls.__name__}.{key}")
     return dataclasses.replace(base, **changes)  # type: ignore[type-var]
+
+
+def _literal(text: str) -> Any:
+    """A mapping entry's value: a Python literal (``4``, ``0.5``, ``True``), else the text."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
