@@ -10,6 +10,10 @@
 # the kernel build run; RUN_LIMIT seconds per run (default none): a run past it is
 # stopped (SIGTERM; background jobs ignore SIGINT), its finished episodes kept in the JSON
 # (which is rewritten after every episode and then says "complete": false).
+# Packages (the device has no registry): the Brax round's site (scripts/brax_device.sh: mujoco,
+# gymnasium, ...) and a warp site (warp-lang, mujoco-warp, ~84 MB: three parts, one per call,
+# each copied to /tmp/stage), both unpacked into /tmp/site312 and put on PYTHONPATH; the warp
+# site alone fails at `import gymnasium`.
 set -u
 out=${1:?usage: scripts/mobile_device.sh OUT_DIR [RUN ...]}; shift
 runs=${*:-box_A box_B sphere_A sphere_B diff_A diff_B}
