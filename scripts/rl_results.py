@@ -40,7 +40,8 @@ TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     "omni_push_box_B": ("mppi_gym/OmniPushBox-v0", {"start": "B"}),
     "omni_push_sphere": ("mppi_gym/OmniPushSphere-v0", {}),
     "diff_drive_push_box": ("mppi_gym/DiffDrivePushBox-v0", {}),
-    "diff_drive_push_box_B": ("mppi_gym/DiffDrivePushBox-v0", {"start": "B"})}
+    "diff_drive_push_box_B": ("mppi_gym/DiffDrivePushBox-v0", {"start": "B"}),
+    "mobile_pick_place": ("mppi_gym/MobilePickPlace-v0", {})}
 
 
 def task_title(env_id: str, options: dict[str, Any]) -> str:
