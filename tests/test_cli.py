@@ -134,6 +134,8 @@ def no_warp(monkeypatch):
          "--planner-option: PlannerSettings has no field 'substep'; valid fields: options"),
         ([*POINT_NAV, "--planner-option", "substeps.x=1"],
          "PlannerSettings.substeps is not a mapping, so it takes substeps=VALUE"),
+        ([*POINT_NAV, "--planner-option", "options.=4"],
+         "'options.=4' names no entry of PlannerSettings.options: write options.NAME=VALUE"),
         ([*POINT_NAV, "--planner-option", "options.iteration=4"],
          "'iteration' is not a field of mujoco.MjOption"),
         ([*POINT_NAV, "--planner-option", "substeps=0"],

@@ -161,9 +161,12 @@ def replace_from_strings(base: T, items: Sequence[str]) -> T:
             raise ValueError(f"{cls.__name__} has no field {key!r}; valid fields: "
                              f"{', '.join(names)}")
         if dot:  # one entry of a mapping field, e.g. options.iterations=4
-            if get_origin(hints[key]) not in (Mapping, dict) or not entry:
+            if get_origin(hints[key]) not in (Mapping, dict):
                 raise ValueError(f"{item!r}: {cls.__name__}.{key} is not a mapping, so it "
                                  f"takes {key}=VALUE, not {key}.NAME=VALUE")
+            if not entry:
+                raise ValueError(f"{item!r} names no entry of {cls.__name__}.{key}: write "
+                                 f"{key}.NAME=VALUE")
             mapping = dict(changes.get(key, getattr(base, key)))
             mapping[entry] = _literal(value.strip())
             changes[key] = mapping
