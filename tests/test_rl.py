@@ -30,6 +30,7 @@ from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluation import run_episode
 from mppi_gym.tasks.panda_reach import EE_SITE
+from mppi_gym.tasks.pick_place_scene import CUBE_HALF
 from mppi_gym.tasks.point_nav import ROBOT_RADIUS
 from mppi_gym.tasks.rewards import (
     GoalReward,
@@ -43,7 +44,8 @@ REACH = "mppi_gym/PandaReach-v0"
 PUSH = "mppi_gym/PandaPush-v0"
 BOX, BALL, DIFF = ("mppi_gym/OmniPushBox-v0", "mppi_gym/OmniPushSphere-v0",
                    "mppi_gym/DiffDrivePushBox-v0")
-SHAPED = [NAV, REACH, PUSH, BOX, BALL, DIFF]
+PICK = "mppi_gym/MobilePickPlace-v0"
+SHAPED = [NAV, REACH, PUSH, BOX, BALL, DIFF, PICK]
 CASES = [(s.id, "cost") for s in TASKS] + [(i, "shaped") for i in SHAPED]
 
 
@@ -328,6 +330,52 @@ def test_mobile_push_shaped_reward_telescopes_and_pays_contact_and_success(env_i
     before = _mobile_distances(world.data, goal)
     _, _, terminated, _, info = env.step(np.zeros(world.task.nu))
     terms = _shaped(info)
+    assert terminated and info["is_success"] and terms["success"] == w.success
+    assert terms["push"] == pytest.approx(w.push * before["push"], abs=1e-6)
+    env.close()
+
+
+def _pick_distances(data, goal):
+    ee, cube = data.sensor("ee_pos").data, data.sensor("object_pos").data
+    return {"approach": np.linalg.norm(ee - cube), "push": np.linalg.norm(goal - cube),
+            "height": abs(ee[2] - cube[2])}
+
+
+def test_pick_place_shaped_reward_telescopes_and_pays_success():
+    w = dataclasses.replace(gym.make(PICK, reward="shaped").unwrapped.reward_weights, gamma=1.0)
+    env = gym.make(PICK, reward="shaped", reward_weights=w)
+    world = env.unwrapped
+    obs, _ = env.reset(seed=3)
+    goal = obs[-3:]
+    start, sums = _pick_distances(world.data, goal), {}
+    rng = np.random.default_rng(0)
+    for _ in range(15):  # the arm flails; the cube stays on its table
+        _, reward, terminated, _, info = env.step(
+            rng.uniform(world.task.ctrl_low, world.task.ctrl_high) * 0.3)
+        terms = _shaped(info)
+        assert reward == pytest.approx(sum(terms.values())) and not terminated
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + v
+    end = _pick_distances(world.data, goal)
+    for name in start:  # gamma = 1: each potential's sum is its weight times the progress
+        assert sums[name] == pytest.approx(getattr(w, name) * (start[name] - end[name]),
+                                           abs=1e-6), name
+    assert sums["approach"] != 0 and sums["align"] == sums["yaw"] == 0
+    # The cube put down on the goal, the hand away from it: success once it has settled (a
+    # step or two of contact), the bonus, phi = 0 on that step.
+    cube = world.model.joint("cube").qposadr[0]
+    qpos = world.data.qpos.copy()
+    half = world.model.geom("cube").size[2]  # the world's draw of the cube's size
+    qpos[cube:cube + 3] = goal[0], goal[1], goal[2] - CUBE_HALF + half
+    qpos[cube + 3:cube + 7] = [1.0, 0.0, 0.0, 0.0]
+    _restart_at(env, qpos, goal)
+    for _ in range(5):
+        before = _pick_distances(world.data, goal)
+        _, _, terminated, _, info = env.step(np.zeros(world.task.nu))
+        terms = _shaped(info)
+        if terminated:
+            break
+        assert terms["success"] == 0
     assert terminated and info["is_success"] and terms["success"] == w.success
     assert terms["push"] == pytest.approx(w.push * before["push"], abs=1e-6)
     env.close()

@@ -60,7 +60,8 @@ Planner defaults are for K = 1024 on a GPU (the paper: K = 750 at 25 Hz); on a C
 samples (``--samples``). The weights were tuned on the CPU with K = 128 and 256 (mujoco engine).
 
 Observation (40,): qpos (19: cube free joint 7, base x, y, yaw, arm 7, fingers 2), qvel
-(18: 6 + 12), goal (x, y, z).
+(18: 6 + 12), goal (x, y, z). ``reward="shaped"`` (for RL): the push reward's potentials on the
+hand's and the cube's distances (:meth:`MobilePickPlaceTask.shaped_reward`).
 """
 
 from __future__ import annotations
@@ -91,6 +92,7 @@ from mppi_gym.tasks.pick_place_scene import (
     check_goal,
     scene_xml,
 )
+from mppi_gym.tasks.rewards import EpisodeReward, PushReward, PushRewardWeights
 
 GRIPPER_OPEN = 0.08  # the hand's full opening [m]
 POSITION_TOL, REST_SPEED = 0.03, 0.05  # success: [m], [m/s]
@@ -102,6 +104,9 @@ PLACED, PLACED_SCALE = 0.03, 0.005
 WELL = 0.05  # the radius of the bonus for the cube at the goal
 CARRY_CLEARANCE, CARRY_RADIUS = 0.1, 0.3
 RETREAT = 0.1  # the hand's distance from a placed cube
+# The shaped RL reward (reward="shaped"): the push reward's potentials on a pick, the hand to the
+# cube (approach, and to its height) and the cube to the goal (push, 3-D); no align or yaw stage.
+PICK_PLACE_REWARD = PushRewardWeights(approach=5.0, align=0.0, push=20.0, yaw=0.0, height=2.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,6 +224,7 @@ class MobilePickPlaceTask(Task):
     # Newton converges in a few iterations; the cap bounds the slowest world.
     default_planner = PlannerSettings(options={"iterations": 10, "ls_iterations": 10})
     randomize_world = True
+    default_reward_weights: ClassVar[Any] = PICK_PLACE_REWARD
     camera: ClassVar[Mapping[str, Any]] = {"distance": 3.5, "elevation": -40.0,
                                            "azimuth": 200.0, "lookat": np.array([0.4, 0.5, 0.3])}
 
@@ -303,3 +309,18 @@ class MobilePickPlaceTask(Task):
     def episode_metrics(self, model: mujoco.MjModel, data: mujoco.MjData,
                         episode: Episode) -> EpisodeMetrics:
         return PickPlaceMetrics(model, episode.goal)
+
+    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
+                      weights: PushRewardWeights) -> EpisodeReward:
+        """:class:`~mppi_gym.tasks.rewards.PushReward` with a pick's distances: the hand to the
+        cube (3-D) and to its height, the cube to the goal (3-D); see :data:`PICK_PLACE_REWARD`."""
+        goal = np.asarray(episode.goal, dtype=float)
+
+        def distances(d: mujoco.MjData) -> dict[str, float]:
+            ee, cube = d.sensor("ee_pos").data, d.sensor("object_pos").data
+            return {"approach": float(np.linalg.norm(ee - cube)), "align": 0.0,
+                    "push": float(np.linalg.norm(goal - cube)), "yaw": 0.0,
+                    "height": abs(float(ee[2] - cube[2]))}
+
+        scale = np.maximum(np.abs(self.ctrl_low), np.abs(self.ctrl_high))
+        return PushReward(weights, distances, data, scale)

@@ -185,7 +185,7 @@ class PushRewardWeights:
         align: per unit of progress of ``cos(alpha) + 1`` toward 0 (alpha: the angle between
             tool - object and goal - object, as in the planner's ``push_align``: 0 with the
             tool right behind the object, as seen from the goal).
-        push: per metre of progress of the object toward the goal (xy).
+        push: per metre of progress of the object toward the goal (xy; a pick's in 3-D).
         yaw: per radian of progress of the object's yaw toward the goal's.
         height: per metre of progress of the tip's height toward the object's mid-height.
         success: once, on the step of success.
