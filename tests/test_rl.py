@@ -293,6 +293,25 @@ def _mobile_distances(data, goal):
             "push": np.linalg.norm(goal[:2] - obj), "yaw": abs(yaw)}
 
 
+def _assert_potentials_telescope(env, weights, distances, actions):
+    """Step ``env`` (shaped, gamma 1) through ``actions``: every reward is the sum of its terms,
+    no step ends the episode, and each potential's sum is its weight times the progress of
+    its distance (``distances(data)``) from first to last state. The terms' sums."""
+    data = env.unwrapped.data
+    start, sums = distances(data), {}
+    for action in actions:
+        _, reward, terminated, _, info = env.step(action)
+        terms = _shaped(info)
+        assert reward == pytest.approx(sum(terms.values())) and not terminated
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + v
+    end = distances(data)
+    for name in start:
+        assert sums[name] == pytest.approx(getattr(weights, name) * (start[name] - end[name]),
+                                           abs=1e-6), name
+    return sums
+
+
 @pytest.mark.parametrize("env_id", [BOX, DIFF])
 def test_mobile_push_shaped_reward_telescopes_and_pays_contact_and_success(env_id):
     w = dataclasses.replace(gym.make(env_id, reward="shaped").unwrapped.reward_weights,
@@ -301,18 +320,11 @@ def test_mobile_push_shaped_reward_telescopes_and_pays_contact_and_success(env_i
     world = env.unwrapped
     obs, _ = env.reset(seed=2)
     goal = obs[-3:]
-    start, sums = _mobile_distances(world.data, goal), {}
     rng = np.random.default_rng(1)
-    for _ in range(30):  # the robot wanders; it may or may not touch the box
-        _, reward, terminated, _, info = env.step(rng.uniform(-1.0, 1.0, world.task.nu))
-        terms = _shaped(info)
-        assert reward == pytest.approx(sum(terms.values())) and not terminated
-        for k, v in terms.items():
-            sums[k] = sums.get(k, 0.0) + v
-    end = _mobile_distances(world.data, goal)
-    for name in start:  # gamma = 1: each potential's sum is its weight times the progress
-        assert sums[name] == pytest.approx(getattr(w, name) * (start[name] - end[name]),
-                                           abs=1e-6), name
+    # the robot wanders; it may or may not touch the box
+    sums = _assert_potentials_telescope(env, w, lambda d: _mobile_distances(d, goal),
+                                        [rng.uniform(-1.0, 1.0, world.task.nu)
+                                         for _ in range(30)])
     assert sums["approach"] != 0 and sums["height"] == 0 and sums["contact"] == 0
     # The box (the world's draw of its size) pressed 2 mm into obstacle0's lower face: one
     # contact step, -w_contact.
@@ -347,19 +359,11 @@ def test_pick_place_shaped_reward_telescopes_and_pays_success():
     world = env.unwrapped
     obs, _ = env.reset(seed=3)
     goal = obs[-3:]
-    start, sums = _pick_distances(world.data, goal), {}
     rng = np.random.default_rng(0)
-    for _ in range(15):  # the arm flails; the cube stays on its table
-        _, reward, terminated, _, info = env.step(
-            rng.uniform(world.task.ctrl_low, world.task.ctrl_high) * 0.3)
-        terms = _shaped(info)
-        assert reward == pytest.approx(sum(terms.values())) and not terminated
-        for k, v in terms.items():
-            sums[k] = sums.get(k, 0.0) + v
-    end = _pick_distances(world.data, goal)
-    for name in start:  # gamma = 1: each potential's sum is its weight times the progress
-        assert sums[name] == pytest.approx(getattr(w, name) * (start[name] - end[name]),
-                                           abs=1e-6), name
+    # the arm flails; the cube stays on its table
+    sums = _assert_potentials_telescope(env, w, lambda d: _pick_distances(d, goal),
+                                        [rng.uniform(world.task.ctrl_low, world.task.ctrl_high)
+                                         * 0.3 for _ in range(15)])
     assert sums["approach"] != 0 and sums["align"] == sums["yaw"] == 0
     # The cube put down on the goal, the hand away from it: success once it has settled (a
     # step or two of contact), the bonus, phi = 0 on that step.
