@@ -231,3 +231,34 @@ def test_a_held_cube_is_drawn_in_and_let_go_at_the_goal(width):
     assert np.all(released < held[offsets <= POSITION_TOL - 0.01])
     far = _hand_over_cost(task, [0.1], width, held=True)
     assert far < _hand_over_cost(task, [0.1], width, held=False)
+
+
+def test_warp_copy_holds_a_grasp_in_its_buffers():
+    """The warp planner copy's own settings (a fixed 5 solver iterations, a 96-contact pool and
+    400 rows per world, far under the bound from every geom pair) reach the engine, and its
+    rollouts from a grasp on the table (pads, fingers, hand and table all on the cube) fit
+    them: an overflow would raise."""
+    pytest.importorskip("mujoco_warp")
+    from mppi_gym.agents import MPPIAgent
+
+    env = gym.make(ENV_ID)
+    task = env.unwrapped.task
+    obs, _ = env.reset(seed=0)
+    cube = env.unwrapped.data.body("cube").xpos.copy()
+    _set(env, cube, fingers=float(env.unwrapped.model.geom("cube").size[0]) - 0.001,
+         hand_at_cube=True, force=-20.0)
+    obs, *_, info = env.step(np.r_[np.zeros(10), -20.0])
+    agent = MPPIAgent(task, dataclasses.replace(task.mppi, num_samples=16, eta_max=8.0),
+                      engine="warp", settings=dataclasses.replace(task.planner.warp, device="cpu"))
+    engine = agent.engine
+    agent.reset()
+    for _ in range(2):
+        agent.act(obs)
+    agent.close()
+    env.close()
+    assert info["grasped"]
+    assert engine.settings.iterations == 5 and engine.settings.graph_conditional is False
+    assert (engine.nconmax, engine.njmax) == (96, 400)
+    usage = engine.usage
+    assert usage is not None and usage.contacts > 4 * agent.config.num_samples  # the grasps
+    assert usage.constraint_rows <= engine.njmax and usage.contacts <= engine.naconmax

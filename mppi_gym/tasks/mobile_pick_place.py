@@ -80,7 +80,7 @@ from mppi_gym.engines.base import Trajectory
 from mppi_gym.randomization import Randomization
 from mppi_gym.robots import PANDA_HOME, attach_robot
 from mppi_gym.robots.mobile_manipulator import MOBILE_MANIPULATOR_JOINTS, mobile_manipulator_spec
-from mppi_gym.settings import MPPIConfig, PlannerSettings
+from mppi_gym.settings import MPPIConfig, PlannerSettings, WarpSettings
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.costs import contact_normal_force
 from mppi_gym.tasks.pick_place_scene import (
@@ -221,8 +221,17 @@ class MobilePickPlaceTask(Task):
         gamma=1.0, beta=1.0, eta_min=5.0, eta_max=10.0, noise="halton", knots=4, num_variants=8)
     default_randomization = Randomization(body_mass={"cube": 0.3}, geom_friction={"cube": 0.3},
                                           geom_size={"cube": 0.005})
-    # Newton converges in a few iterations; the cap bounds the slowest world.
-    default_planner = PlannerSettings(options={"iterations": 10, "ls_iterations": 10})
+    # - options: Newton converges in a few iterations; the cap bounds the slowest world. On a
+    #   CPU at K 256 a cap of 4 or 5 drops or lets go of the cube (benchmarks/NOTES.md).
+    # - warp: with K = 1024 some world needs the cap at nearly every step, so the conditional
+    #   loop ran 10 iterations for all; a fixed 5 without conditional graph nodes keeps every
+    #   pick of three held-out seed sets (30/30) and makes an act 1.3x faster. The buffers
+    #   hold 2-3x the most contacts (43) and constraint rows (133) of a world that the CPU
+    #   planner's rollouts reached; the bound from every geom pair (432, 1315) costs time in
+    #   the solver's row-sized kernels (the engine raises if a rollout overflows).
+    default_planner = PlannerSettings(
+        options={"iterations": 10, "ls_iterations": 10},
+        warp=WarpSettings(iterations=5, graph_conditional=False, nconmax=96, njmax=400))
     randomize_world = True
     default_reward_weights: ClassVar[Any] = PICK_PLACE_REWARD
     camera: ClassVar[Mapping[str, Any]] = {"distance": 3.5, "elevation": -40.0,
