@@ -55,7 +55,7 @@ def test_settings_resolve_per_engine_and_quick():
     cpu = paper_runs.resolve_settings(pick, "mujoco")
     gpu = paper_runs.resolve_settings(pick, "warp")
     assert (cpu.samples, cpu.seed, cpu.episodes, cpu.env_kwargs) == (
-        128, 0, 10, {"max_episode_steps": 375})
+        256, 0, 10, {"max_episode_steps": 375})
     assert (gpu.samples, gpu.seed, gpu.episodes, gpu.env_kwargs) == (1024, 1000, 10, {})
     quick = paper_runs.resolve_settings(pick, "mujoco", quick=True)
     assert (quick.samples, quick.episodes, quick.env_kwargs["max_episode_steps"]) == (16, 2, 30)

@@ -208,10 +208,10 @@ EXPERIMENTS: tuple[Experiment, ...] = (
                        "mppi_gym/MobilePickPlace-v0", episodes=10, seed=1000,
                        paper={"time": _s(15.67, 7.21, "10 runs")},
                        time_metric="time_to_success",
-                       engines={"mujoco": RowRun(episodes=10, seed=0, samples=128,
+                       engines={"mujoco": RowRun(episodes=10, seed=0, samples=256,
                                                  env_kwargs={"max_episode_steps": 375}),
                                 "warp": RowRun(samples=1024)},
-                       note="on the CPU K 128 (the task's default, 1024, is meant for a GPU) "
+                       note="on the CPU K 256 (the task's default, 1024, is meant for a GPU) "
                             "and episodes capped at 15 s, so the times are censored at 15 s; "
                             "on warp K 1024 with the registered 30 s"),
                )),
