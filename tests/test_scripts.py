@@ -61,32 +61,37 @@ def test_rl_results_keeps_start_poses_apart(tmp_path):
 
 
 def test_rl_results_reports_brax_runs_with_their_budget(tmp_path, monkeypatch):
-    # The committed PointNav compare run holds a Brax PPO agent; its report (beside the .npz)
+    # The committed PointNav compare run holds Brax PPO agents; their reports (beside the .npz)
     # and the earlier CPU attempts, written before the reward option, are read from runs/.
     root = Path(__file__).resolve().parents[1]
     monkeypatch.chdir(root)  # the compare run names its agents' paths from the repository
     rl = root / "benchmarks" / "rl"
     compare = json.loads((rl / "point_nav" / "episodes.json").read_text())
-    (brax_agent,) = [a for a in compare["agents"] if a["kind"] == "brax"]
-    report = json.loads(Path(brax_agent["settings"]["path"]).with_suffix(".json").read_text())
+    paths = [Path(a["settings"]["path"]) for a in compare["agents"] if a["kind"] == "brax"]
+    assert paths
     (tmp_path / "point_nav").mkdir()
     (tmp_path / "point_nav" / "episodes.json").write_text(json.dumps(compare))
-    for run in ("brax_ppo_point_nav_h100", "brax_ppo_point_nav_cpu"):
+    runs = [path.parent.name for path in paths] + ["brax_ppo_point_nav_cpu"]
+    for run in runs:
         (tmp_path / "runs" / run).mkdir(parents=True)
         for f in (rl / "runs" / run).glob("brax_ppo_*.json"):
             (tmp_path / "runs" / run / f.name).write_text(f.read_text())
     results = _load("rl_results")
     assert results.main([str(tmp_path)]) == 0
     text = (tmp_path / "RESULTS.md").read_text()
-    (row,) = [line for line in text.splitlines() if line.startswith("| brax: ")]
-    assert f"Brax PPO, {report['train_steps']:,} steps" in row
-    assert f"({report['train_steps_per_s']:,.0f} steps/s) on {report['machine']['gpu']}" in row
-    assert "reward shaped (potential γ 0.99)" in row
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| brax: ")}
+    assert len(rows) == len(paths)
+    for path in paths:
+        report = json.loads(path.with_suffix(".json").read_text())
+        row = rows[f"| brax: {path.parent.name}/{path.name}"]
+        assert f"Brax PPO, {report['train_steps']:,} steps" in row
+        assert f"({report['train_steps_per_s']:,.0f} steps/s) on {report['machine']['gpu']}" in row
+        assert "reward shaped (potential γ 0.99)" in row
     attempts = [line for line in text.split("## Every Brax PPO training attempt")[1].splitlines()
                 if line.startswith("| PointNav-v0 |")]
-    assert len(attempts) == 4
+    assert len(attempts) == len(paths) + 3
     cpu = [line for line in attempts if "brax_ppo_point_nav_cpu/" in line]
     assert len(cpu) == 3 and all("| cost |" in line and "| 0/100 |" in line for line in cpu)
     assert (tmp_path / "point_nav" / "brax_curves.png").stat().st_size > 0
     doc = json.loads((tmp_path / "results.json").read_text())
-    assert len(doc["brax_attempts"]["mppi_gym/PointNav-v0"]) == 4
+    assert len(doc["brax_attempts"]["mppi_gym/PointNav-v0"]) == len(paths) + 3
