@@ -312,14 +312,21 @@ def _assert_potentials_telescope(env, weights, distances, actions):
     return sums
 
 
+def _undiscounted_shaped(env_id, seed):
+    """A world of ``env_id`` with its shaped reward at gamma 1 (so the potentials telescope),
+    reset at ``seed``; returns it, the weights and the goal (the observation's last 3)."""
+    default = gym.make(env_id, reward="shaped")
+    w = dataclasses.replace(default.unwrapped.reward_weights, gamma=1.0)
+    default.close()
+    env = gym.make(env_id, reward="shaped", reward_weights=w)
+    obs, _ = env.reset(seed=seed)
+    return env, w, obs[-3:]
+
+
 @pytest.mark.parametrize("env_id", [BOX, DIFF])
 def test_mobile_push_shaped_reward_telescopes_and_pays_contact_and_success(env_id):
-    w = dataclasses.replace(gym.make(env_id, reward="shaped").unwrapped.reward_weights,
-                            gamma=1.0)
-    env = gym.make(env_id, reward="shaped", reward_weights=w)
+    env, w, goal = _undiscounted_shaped(env_id, seed=2)
     world = env.unwrapped
-    obs, _ = env.reset(seed=2)
-    goal = obs[-3:]
     rng = np.random.default_rng(1)
     # the robot wanders; it may or may not touch the box
     sums = _assert_potentials_telescope(env, w, lambda d: _mobile_distances(d, goal),
@@ -354,11 +361,8 @@ def _pick_distances(data, goal):
 
 
 def test_pick_place_shaped_reward_telescopes_and_pays_success():
-    w = dataclasses.replace(gym.make(PICK, reward="shaped").unwrapped.reward_weights, gamma=1.0)
-    env = gym.make(PICK, reward="shaped", reward_weights=w)
+    env, w, goal = _undiscounted_shaped(PICK, seed=3)
     world = env.unwrapped
-    obs, _ = env.reset(seed=3)
-    goal = obs[-3:]
     rng = np.random.default_rng(0)
     # the arm flails; the cube stays on its table
     sums = _assert_potentials_telescope(env, w, lambda d: _pick_distances(d, goal),
