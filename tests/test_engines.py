@@ -16,14 +16,18 @@ K, T, SUBSTEPS = 4, 12, 2
 
 
 def step_by_hand(model: mujoco.MjModel, controls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(T, nq) qpos and (T, nsensordata) sensors from plain mj_step, the ground truth."""
+    """(T, nq) qpos and (T, nsensordata) sensors from plain mj_step, the ground truth: the
+    sensors of step t are read by mj_forward at the state control t reached, with the control
+    that comes next applied (the last one held)."""
     data = mujoco.MjData(model)
     qpos, sens = [], []
-    for u in controls:
+    for t, u in enumerate(controls):
         data.ctrl[:] = u
         for _ in range(SUBSTEPS):
             mujoco.mj_step(model, data)
         qpos.append(data.qpos.copy())
+        data.ctrl[:] = controls[min(t + 1, len(controls) - 1)]
+        mujoco.mj_forward(model, data)
         sens.append(data.sensordata.copy())
     return np.array(qpos), np.array(sens)
 

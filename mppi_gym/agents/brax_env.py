@@ -276,6 +276,8 @@ class TaskBraxEnv(envs_base.Env):
         before = state.pipeline_state
         data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d),
                                  before.replace(ctrl=ctrl))
+        # Sensors and positions at the state the action produced, as the world reads them.
+        data = mjx.forward(model, data)
         nq, nv = self.task.nq, self.task.nv
         tail = self._starts[layout, nq + nv:]  # goal and scene: fixed in an episode
         goal = tail[: self.task.goal_dim]
@@ -307,7 +309,7 @@ class TaskBraxEnv(envs_base.Env):
             effort = jnp.mean((ctrl / self._ctrl_scale) ** 2)
             near = jnp.zeros(())
             if self._clearance is not None:
-                # The geoms where the step left them (as the world's data after mj_step).
+                # The geoms at the state the step reached (as the world reads them).
                 obstacles = tail[self.task.goal_dim:].reshape(-1, 4)
                 gaps, _ = self._clearance(data, obstacles[:, :3], obstacles[:, 3])
                 near = jnp.maximum(0.0, 1.0 - jnp.min(gaps) / w.clearance_margin)

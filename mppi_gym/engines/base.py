@@ -3,10 +3,13 @@
 An engine owns V model variants (domain randomization, see :mod:`mppi_gym.randomization`);
 rollout ``k`` uses variant ``k mod V``. Everything a cost reads comes back in a
 :class:`Trajectory`: joint positions, joint velocities and the model's sensors, one entry per
-control step. ``qpos[:, t]`` and ``qvel[:, t]`` are the state reached after control v_t;
-``sensordata[:, t]`` is what the sensors read during the last physics step of control step t,
-i.e. one physics step earlier (MuJoCo computes sensors before it integrates). Every engine,
-and the world's ``env.step``, follows this same convention.
+control step. ``qpos[:, t]`` and ``qvel[:, t]`` are the state x_{t+1} reached after control v_t, and
+``sensordata[:, t]`` is what the sensors read at that same state, so the cost of step t is
+C(x_{t+1}, v_t) and sees what v_t does. MuJoCo computes a step's sensors before it integrates,
+so an engine takes them from the next physics step (the next control applied, which only the
+acceleration-stage sensors such as contact forces depend on) and, after the last control step,
+from one more forward pass with the last control held. The world's ``env.step`` reads its cost
+and metrics at the state it reached, with the action held.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ class Trajectory:
     Attributes:
         qpos: (K, T, nq) joint positions after each control step.
         qvel: (K, T, nv) joint velocities after each control step.
-        sensordata: (K, T, nsensordata) sensor readings of each control step's last physics
+        sensordata: (K, T, nsensordata) sensor readings at the state after each control
             step (see the module docstring).
         layout: static map from sensor names to columns of ``sensordata``.
         diverged: (K,) bool, rollouts the engine saw go unstable (MuJoCo C resets a simulation

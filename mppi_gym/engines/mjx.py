@@ -111,12 +111,18 @@ class MjxEngine(Engine):
             data = mjx.forward(model, data)
 
             def control_step(d, u):
-                d = d.replace(ctrl=u)
-                d = jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(model, x), d)
-                return d, (d.qpos, d.qvel, d.sensordata)
+                # A step's sensors are computed before it integrates: those of this control
+                # step's first physics step read the state the previous control produced.
+                d = mjx.step(model, d.replace(ctrl=u))
+                entry_sensors = d.sensordata
+                d = jax.lax.fori_loop(1, substeps, lambda _, x: mjx.step(model, x), d)
+                return d, (d.qpos, d.qvel, entry_sensors)
 
-            _, out = jax.lax.scan(control_step, data, controls)
-            return out
+            last, (qpos_t, qvel_t, entry) = jax.lax.scan(control_step, data, controls)
+            # The sensors at x_T, with the last control held (as the mujoco engine's extra
+            # physics step computes them): the cost of step t reads x_{t+1}.
+            final = mjx.forward(model, last).sensordata
+            return qpos_t, qvel_t, jnp.concatenate([entry[1:], final[None]], axis=0)
 
         batched = jax.vmap(one, in_axes=(axes, None, None, 0))
         return batched

@@ -48,7 +48,10 @@ class MujocoEngine(Engine):
         self._scratch = mujoco.MjData(self.model)
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._nstate = mujoco.mj_stateSize(self.model, self._spec)
-        nstep = self.horizon * self.substeps
+        # One physics step more than the horizon: its sensors, computed before it integrates,
+        # read the state the last control produced (the cost of step t reads x_{t+1}).
+        nstep = self.horizon * self.substeps + 1
+        self._nstep = nstep
         self._state = np.zeros((k, nstep, self._nstate))
         self._sensordata = np.zeros((k, nstep, self.model.nsensordata))
         self._runner = (mj_rollout.Rollout(nthread=self.nthread)
@@ -74,11 +77,11 @@ class MujocoEngine(Engine):
         self._time_tolerance = 0.5 * timestep[:, None]
 
     def memory_estimate(self) -> int:
-        # Full physics states and sensors of every physics step, and the controls repeated
-        # over the substeps, all float64.
+        # Full physics states and sensors of every physics step (the horizon's and the one
+        # that reads the last state's sensors), and the controls repeated over them, float64.
         m = self.model
         nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        steps = self.num_samples * self.horizon * self.substeps
+        steps = self.num_samples * (self.horizon * self.substeps + 1)
         return 8 * steps * (nstate + m.nsensordata + m.nu)
 
     def initial_state(self, state: State) -> np.ndarray:
@@ -97,24 +100,27 @@ class MujocoEngine(Engine):
         u = np.asarray(controls, dtype=np.float64)
         if self.substeps > 1:
             u = np.repeat(u, self.substeps, axis=1)
-        u = np.ascontiguousarray(u)
+        # The last control held for the extra physics step, whose sensors read x_T.
+        u = np.ascontiguousarray(np.concatenate([u, u[:, -1:]], axis=1))
         budget = self.settings.budget_ms
         rolled = None
         if budget is None:
             self._roll(0, self.num_samples, x0, u)
         else:
             rolled = self._roll_within(budget * 1e-3, x0, u)
-        # Keep the last physics step of each control step. Views, not copies: like every
-        # engine's, the result lives in buffers the next rollout overwrites.
-        idx = slice(self.substeps - 1, None, self.substeps)
-        states = self._state[:, idx]
+        # The state after the last physics step of each control step, and the sensors MuJoCo
+        # computed at that state (during the next physics step, before it integrates). Views,
+        # not copies: like every engine's, the result lives in buffers the next rollout
+        # overwrites.
+        sub = self.substeps
+        states = self._state[:, sub - 1:-1:sub]
         reset = np.abs(self._state[:, :, 0] - self._times) > self._time_tolerance
         if rolled is not None:
             reset &= rolled[:, None]  # rows left out hold another rollout's times
         return Trajectory(
             qpos=states[..., self._qpos],
             qvel=states[..., self._qvel],
-            sensordata=self._sensordata[:, idx],
+            sensordata=self._sensordata[:, sub::sub],
             layout=self.layout,
             diverged=reset.any(axis=1),
             rolled=rolled,
@@ -146,7 +152,7 @@ class MujocoEngine(Engine):
         rolled = np.zeros(k, dtype=bool)
         np.copyto(self._x0, x0)  # no singleton expansion without rollout's checks
         deadline = time.perf_counter() + budget_s
-        nstep = self.horizon * self.substeps
+        nstep = self._nstep
         slices = itertools.count()  # next() is atomic: each slice goes to one thread
 
         def work(worker: int) -> None:

@@ -218,6 +218,10 @@ class TaskEnv(MujocoEnv):
         warned = self._instability_warnings()
         self.do_simulation(action, self.frame_skip)
         unstable = self._instability_warnings() > warned
+        # A physics step computes sensors, contacts and positions before it integrates: bring
+        # them to the state the action produced, which the step's cost and metrics read (as
+        # the planner's rollouts do). It leaves the state and the next step unchanged.
+        mujoco.mj_forward(self.model, self.data)
         self._steps += 1
         traj = Trajectory(
             qpos=self.data.qpos[None, None].copy(), qvel=self.data.qvel[None, None].copy(),

@@ -2,11 +2,14 @@
 
 A rollout is: copy the start state from a host buffer, reset every world, write the start state
 and the first controls into every world, then for each of the T control steps take ``substeps``
-physics steps and launch the record kernel (which also loads the next step's controls), and last
-copy the buffer peaks back to a host buffer. On a CUDA device the whole sequence is captured once
-as a CUDA graph and each rollout replays it (one launch); the two host buffers are pinned, so
-their copies are nodes of the graph itself. On Warp's CPU device the same kernels are launched
-one by one.
+physics steps and launch the record kernel (which also loads the next step's controls), then one
+forward pass at the last state, and last copy the buffer peaks back to a host buffer. A physics
+step computes its sensors before it integrates, so the sensors of control step t (at the state
+x_{t+1} that control t produced) are those of control step t + 1's first physics step, and the
+last control step's come from the final forward pass (the last control held). On a CUDA device
+the whole sequence is captured once as a CUDA graph and each rollout replays it (one launch);
+the two host buffers are pinned, so their copies are nodes of the graph itself. On Warp's CPU
+device the same kernels are launched one by one.
 """
 
 from __future__ import annotations
@@ -21,7 +24,11 @@ import numpy as np
 import warp as wp
 
 from mppi_gym.engines.warp.diagnostics import PEAK_SLOTS
-from mppi_gym.engines.warp.kernels import record_kernel, start_state_kernel
+from mppi_gym.engines.warp.kernels import (
+    record_kernel,
+    record_sensors_kernel,
+    start_state_kernel,
+)
 
 __all__ = ["Horizon"]
 
@@ -33,9 +40,11 @@ class Horizon:
         model: the device ``mujoco_warp.Model``; :attr:`model` may be replaced (then
             :meth:`capture` again).
         data: the device ``mujoco_warp.Data`` of the K worlds.
-        step_function: ``f(model, data)``, one physics step of all worlds.
+        step_function: ``f(model, data)``, one physics step of all worlds; its ``forward``
+            attribute, where it has one, is the forward pass (else ``mujoco_warp.forward``).
         horizon: T; substeps: physics steps per control step.
-        skip_sensors: whether substeps that are not recorded skip the sensor stages.
+        skip_sensors: whether physics steps whose sensors are not recorded skip the sensor
+            stages.
         device: the Warp device of ``model`` and ``data``.
 
     Attributes (float32 unless noted; nq, nv, nu, nsensordata of the model):
@@ -51,6 +60,8 @@ class Horizon:
     def __init__(self, model: Any, data: Any, step_function: Callable[[Any, Any], None],
                  horizon: int, substeps: int, skip_sensors: bool, device: Any) -> None:
         self.model, self.data, self.step_function = model, data, step_function
+        self.forward_function: Callable[[Any, Any], None] = getattr(step_function, "forward",
+                                                                    mjw.forward)
         self.horizon, self.substeps, self.skip_sensors = horizon, substeps, skip_sensors
         self.device = device
         self.graph: Any = None
@@ -85,6 +96,11 @@ class Horizon:
         finally:
             m.opt.disableflags = flags
 
+    def _recorded(self, t: int, sub: int) -> bool:
+        """Whether the sensors of substep ``sub`` of control step ``t`` are recorded: those
+        of the first substep of every control step after the first (they read x_t)."""
+        return not self.skip_sensors or (sub == 0 and t > 0)
+
     def run(self) -> None:
         """Queue one whole rollout kernel by kernel (the current device must be ``device``)."""
         m, d = self.model, self.data
@@ -93,15 +109,25 @@ class Horizon:
         wp.launch(start_state_kernel, dim=d.nworld, inputs=[self._state0, self.controls],
                   outputs=[d.qpos, d.qvel, d.ctrl])
         self._peak.zero_()
+        one_substep = self.substeps == 1
         for t in range(self.horizon):
             for sub in range(self.substeps):
-                # Only the last substep's sensors are recorded: the others may skip the sensor
-                # stages (and the rne_postconstraint that serves them).
-                self.physics_step(sensors=not (self.skip_sensors and sub < self.substeps - 1))
+                # Steps whose sensors are not recorded may skip the sensor stages (and the
+                # rne_postconstraint that serves them).
+                self.physics_step(sensors=self._recorded(t, sub))
+                if sub == 0 and t > 0 and not one_substep:
+                    wp.launch(record_sensors_kernel, dim=d.nworld,
+                              inputs=[d.sensordata, t - 1], outputs=[self.sensordata])
+            # With one substep the record kernel copies the sensors too (one launch fewer).
             wp.launch(record_kernel, dim=d.nworld,
-                      inputs=[d.qpos, d.qvel, d.sensordata, t, self.controls, d.nacon,
-                              d.ncollision, d.nefc, d.overflow, d.solver_niter],
+                      inputs=[d.qpos, d.qvel, d.sensordata, t, t - 1 if one_substep else -1,
+                              self.controls, d.nacon, d.ncollision, d.nefc, d.overflow,
+                              d.solver_niter],
                       outputs=[self.qpos, self.qvel, self.sensordata, d.ctrl, self._peak])
+        # The sensors at x_T, the last control held (ctrl keeps it after the last record).
+        self.forward_function(m, d)
+        wp.launch(record_sensors_kernel, dim=d.nworld,
+                  inputs=[d.sensordata, self.horizon - 1], outputs=[self.sensordata])
         wp.copy(self.peak_host, self._peak)
 
     def capture(self) -> None:

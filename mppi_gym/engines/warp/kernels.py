@@ -9,7 +9,7 @@ import typing
 
 import warp as wp
 
-__all__ = ["record_kernel", "start_state_kernel"]
+__all__ = ["record_kernel", "record_sensors_kernel", "start_state_kernel"]
 
 
 @wp.kernel
@@ -39,6 +39,7 @@ def record_kernel(
     qvel: wp.array2d[float],
     sensordata: wp.array2d[float],
     t: int,
+    sensor_slot: int,
     controls: wp.array3d[float],
     nacon: wp.array[int],
     ncollision: wp.array[int],
@@ -51,18 +52,22 @@ def record_kernel(
     ctrl: wp.array2d[float],
     peak: wp.array[int],
 ):
-    """Record control step t into the (K, T, ...) outputs, track the buffer peaks, load ctrl t + 1.
+    """Record control step t's state into the (K, T, ...) outputs, the sensors into row
+    ``sensor_slot`` (none if negative), track the buffer peaks, load ctrl t + 1.
 
-    One launch per control step does all the engine's own work between physics steps: each
-    launch costs a few microseconds however little it does.
+    The sensors in ``sensordata`` are those of the physics step just taken, computed before it
+    integrated: with one substep they read the state the previous control produced, so they
+    belong to row t - 1. One launch per control step does all the engine's own work between
+    physics steps: each launch costs a few microseconds however little it does.
     """
     world = wp.tid()
     for i in range(qpos.shape[1]):
         qpos_out[world, t, i] = qpos[world, i]
     for i in range(qvel.shape[1]):
         qvel_out[world, t, i] = qvel[world, i]
-    for i in range(sensordata.shape[1]):
-        sensordata_out[world, t, i] = sensordata[world, i]
+    if sensor_slot >= 0:
+        for i in range(sensordata.shape[1]):
+            sensordata_out[world, sensor_slot, i] = sensordata[world, i]
     if t + 1 < controls.shape[1]:
         for j in range(ctrl.shape[1]):
             ctrl[world, j] = controls[world, t + 1, j]
@@ -75,3 +80,16 @@ def record_kernel(
     if world == 0:  # nacon and ncollision count all worlds together
         wp.atomic_max(peak, 0, nacon[0])
         wp.atomic_max(peak, 1, ncollision[0])
+
+
+@wp.kernel
+@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
+def record_sensors_kernel(
+    sensordata: wp.array2d[float],
+    slot: int,
+    sensordata_out: wp.array3d[float],
+):
+    """Copy every world's sensors into row ``slot`` of the (K, T, nsensordata) output."""
+    world = wp.tid()
+    for i in range(sensordata.shape[1]):
+        sensordata_out[world, slot, i] = sensordata[world, i]
