@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import PUSHER_XML
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from mppi_gym.agents import MPPIAgent, MPPIConfig
@@ -136,6 +136,51 @@ def test_predict_takes_one_episode_start_per_row(agent, batch, starts):
         assert_names(err, "episode_start")
         return
     assert len(starts) == batch and actions.shape == (batch, 2)
+
+
+@pytest.fixture(scope="module")
+def point_nav_agent():
+    import mppi_gym
+
+    task = mppi_gym.make_task("mppi_gym/PointNav-v0")
+    a = MPPIAgent(task, dataclasses.replace(task.mppi, num_samples=16, horizon=4),
+                  engine="mujoco", settings=MujocoSettings(nthread=1))
+    yield a
+    a.close()
+
+
+# Finite values of every size for the first obstacle's x, y and radius (obs[8:11]).
+obstacle_values = st.sampled_from([0.0, 0.4, -2.0, 1e3, -1e6, 1e6, 1.5e6, -1e9, 1e300,
+                                   -1e300, 1e-300, -0.3])
+
+
+@given(obstacle=st.lists(obstacle_values, min_size=3, max_size=3))
+@example(obstacle=[1e300, 1e300, 1e300])  # made MuJoCo end the process (mju_makeFrame)
+@example(obstacle=[0.5, 0.5, 1e300])
+def test_act_refuses_an_obstacle_mujoco_cannot_handle_naming_it(point_nav_agent, point_nav,
+                                                                obstacle):
+    """A scene value beyond 1e6 m (or a radius <= 0) is refused before MuJoCo sees it, with
+    an error naming the geom and the value; within, the agent plans; either way it plans on
+    for a good observation afterwards."""
+    good, _ = point_nav.reset(seed=0)
+    obs = good.astype(float).copy()
+    obs[8:11] = obstacle
+    x, y, radius = obstacle
+    fits = max(abs(x), abs(y)) <= 1e6 and 0 < radius <= 1e6
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # diverged plans warn, by design
+        try:
+            action = point_nav_agent.act(obs)
+        except ValueError as err:
+            assert not fits, f"{obstacle} fits and was refused: {err}"
+            assert_names(err, "obstacle0")
+            offending = [v for v in (x, y) if abs(v) > 1e6] or [radius]
+            assert any(repr(v) in str(err) for v in offending), err
+        else:
+            assert fits, f"{obstacle} was accepted"
+            assert action.shape == (3,) and np.all(np.isfinite(action))
+        action = point_nav_agent.act(good)
+    assert action.shape == (3,) and np.all(np.isfinite(action))
 
 
 # --------------------------------------------------------------------------- worlds

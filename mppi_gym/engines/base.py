@@ -234,10 +234,25 @@ def primitive_geom_edits(
     Returns:
         geom_pos, geom_size, geom_rbound and geom_aabb edits: a bounding radius or box left at
         the compiled size would make the broadphase skip or miss contacts with the new shape.
+
+    Raises:
+        ValueError: a position or a used size that is not finite or beyond ``limit_m``, a size
+            that is not positive, or a geom that is missing or not primitive.
     """
+    # 1000 km: far beyond any robot scene, yet small enough that the squares and products of
+    # sizes and distances in MuJoCo's collision code keep sub-millimetre precision in float64.
+    # Far larger finite values make MuJoCo end the process (1e300: "mju_makeFrame: xaxis of
+    # contact frame undefined"), so they must be refused here, before MuJoCo sees them.
+    limit_m = 1e6
     pos, size = np.asarray(pos, dtype=float), np.asarray(size, dtype=float)
     if pos.shape != (len(names), 3) or size.shape != (len(names), 3):
         raise ValueError(f"pos and size must be ({len(names)}, 3), got {pos.shape}, {size.shape}")
+    for name, p in zip(names, pos, strict=True):
+        if not np.all(np.abs(p) <= limit_m):  # False for NaN as well
+            raise ValueError(f"geom {name!r}: position {p.tolist()} is not finite or beyond "
+                             f"{limit_m:g} m; pass a finite position within {limit_m:g} m of "
+                             "the parent body's origin (in a scene observation: fix its "
+                             "obstacle entries)")
     ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names])
     if np.any(ids < 0):
         missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
@@ -245,8 +260,14 @@ def primitive_geom_edits(
     g = mujoco.mjtGeom
     half = np.zeros((len(names), 3))
     rbound = np.zeros(len(names))
+    used = {g.mjGEOM_SPHERE: 1, g.mjGEOM_CAPSULE: 2, g.mjGEOM_CYLINDER: 2, g.mjGEOM_BOX: 3,
+            g.mjGEOM_ELLIPSOID: 3}  # how many of the three size entries each type reads
     for row, (geom, s) in enumerate(zip(ids, size, strict=True)):
         kind = g(int(model.geom_type[geom]))
+        if kind in used and not np.all((s[:used[kind]] > 0) & (s[:used[kind]] <= limit_m)):
+            raise ValueError(f"geom {names[row]!r} ({kind.name}): sizes must be > 0 and <= "
+                             f"{limit_m:g} m, got {s[:used[kind]].tolist()}; pass finite "
+                             "positive sizes (in a scene observation: fix its obstacle entries)")
         if kind == g.mjGEOM_SPHERE:
             half[row], rbound[row] = s[0], s[0]
         elif kind == g.mjGEOM_CAPSULE:
@@ -259,8 +280,6 @@ def primitive_geom_edits(
         else:
             raise ValueError(f"geom {names[row]!r} is a {g(kind).name}; only primitive geoms "
                              "can be resized by a scene edit")
-        if np.any(half[row] <= 0):
-            raise ValueError(f"geom {names[row]!r}: sizes must be > 0, got {s}")
     aabb = np.column_stack([np.zeros((len(names), 3)), half])
     return {"geom_pos": (ids, pos), "geom_size": (ids, size), "geom_rbound": (ids, rbound),
             "geom_aabb": (ids, aabb)}
