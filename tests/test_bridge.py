@@ -28,7 +28,14 @@ from mppi_gym.realtime.client import (  # noqa: E402
     RemoteAgent,
     RemotePlanner,
 )
-from mppi_gym.realtime.schema import SCHEMA, VERSION, BridgeError, encode, message  # noqa: E402
+from mppi_gym.realtime.schema import (  # noqa: E402
+    MAX_DEPTH,
+    SCHEMA,
+    VERSION,
+    BridgeError,
+    encode,
+    message,
+)
 from mppi_gym.realtime.server import BridgeSettings, PlannerServer  # noqa: E402
 
 ID = "mppi_gym/PointNav-v0"
@@ -137,6 +144,112 @@ def test_a_bad_message_gets_its_error_and_the_next_client_is_served(server, obs,
     assert reply is not None and reply["type"] == "error" and reply["code"] == code, reply
     assert reply["schema"] == SCHEMA and reply["version"] == VERSION and reply["message"]
     assert served(server.address, obs)
+
+
+def plan_with(obs: bytes | str, **fields) -> bytes:
+    """A plan request (id 7) whose ``obs`` is the JSON text ``obs`` as it is."""
+    head = encode({**message("plan", 7), **fields})[:-1]
+    return head + b',"obs":' + (obs.encode() if isinstance(obs, str) else obs) + b"}"
+
+
+def nested(obs: np.ndarray, depth: int) -> str:
+    """``obs`` as JSON inside ``depth`` - 1 more lists (a list of ``depth`` levels)."""
+    return "[" * (depth - 1) + json.dumps(obs.tolist()) + "]" * (depth - 1)
+
+
+def with_scene(obs: np.ndarray, first_obstacle) -> str:
+    """``obs`` as JSON with the first obstacle's x, y, radius (obs[8:11]) replaced."""
+    edited = obs.astype(float).copy()
+    edited[8:11] = first_obstacle
+    return json.dumps(edited.tolist())
+
+
+def test_fuzz_a_live_server_answers_each_malformed_request_and_serves_on(server, obs):
+    """Messages the parametrized cases above do not cover: nesting past the parser's and the
+    field checks' recursion, obstacle values MuJoCo cannot handle (1e300 made it end the
+    process), garbage bytes and wrong types. Each gets its error reply, none falls through
+    to ``internal``, and a valid plan request is served afterwards."""
+    good = json.dumps(obs.tolist())
+    cases = [  # (payload frames, code, a word the message must hold)
+        ((b"[" * 1000 + b"]" * 1000,), "malformed", "nested"),
+        ((b'{"":' * 800 + b"1" + b"}" * 800,), "malformed", "nested"),  # within 4096 bytes
+        ((plan_with(nested(obs, 500)),), "malformed", "nested"),
+        ((plan_with(nested(obs, MAX_DEPTH)),), "malformed", "nested"),  # the message is 1
+        ((plan_with(nested(obs, MAX_DEPTH - 1)),), "observation", "shape"),  # just within
+        ((plan_with(with_scene(obs, [1e300, 1e300, 1e300])),), "observation", "obstacle0"),
+        ((plan_with(with_scene(obs, [2e6, 0.0, 0.3])),), "observation", "obstacle0"),
+        ((plan_with(with_scene(obs, [0.5, 0.5, -0.3])),), "observation", "obstacle0"),
+        ((plan_with(with_scene(obs, [0.5, 0.5, 1e300])),), "observation", "obstacle0"),
+        ((plan_with("[" + "9" * 400 + good[good.index(","):]),), "observation", "range"),
+        ((bytes(range(256)),), "malformed", "UTF-8"),
+        ((b"",), "malformed", "JSON"),
+        ((b"{",), "malformed", "JSON"),
+        ((b"null",), "malformed", "object"),
+        ((b'"plan"',), "malformed", "object"),
+        ((b"1e999",), "malformed", "object"),
+        ((b"", b"{}"), "malformed", "frames"),
+        ((bad({"schema": "\ud800"}),), "schema", "schema"),
+        ((bad({"schema": None}),), "schema", "schema"),
+        ((bad({"version": True}),), "version", "version"),
+        ((bad({"version": "1"}),), "version", "version"),
+        ((bad({"type": None}),), "type", "type"),
+        ((bad({"type": ["plan"]}),), "type", "type"),
+        ((bad({"id": 1.5}),), "field", "id"),
+        ((bad({"id": True}),), "field", "id"),
+        ((bad({"obs": {"x": 1.0}}),), "observation", "obs"),
+        ((bad({"obs": "0" * 23}),), "observation", "obs"),
+        ((bad({"obs": None}),), "observation", "obs"),
+        ((plan_with(good, time=[0.0]),), "field", "time"),
+        ((plan_with(good).replace(b'"obs"', b'"time":1e999,"obs"'),), "field", "time"),
+        ((plan_with(good).replace(b'"obs"', b'"time":' + b"9" * 400 + b',"obs"'),), "field",
+         "time"),
+        ((plan_with(good, reset="true"),), "field", "reset"),
+        ((plan_with(good, reset=None),), "field", "reset"),
+    ]
+    internal = server.counts["internal"]
+    raw = Raw(server.address)
+    try:
+        for frames, code, word in cases:
+            raw.send(*frames)  # one at a time: waiting plans of one client supersede
+            reply = raw.reply()
+            label = frames[0][:60]
+            assert reply is not None, f"no reply to {label!r}"
+            assert reply["type"] == "error" and reply["code"] == code, (label, reply)
+            assert word in reply["message"], (label, reply)
+            assert reply["schema"] == SCHEMA and reply["version"] == VERSION
+    finally:
+        raw.close()
+    assert server.counts["internal"] == internal  # each was refused by its own check
+    with BridgeClient(server.address, timeout_s=20.0) as client:
+        plan = client.plan(obs)
+    assert plan.action.shape == (3,) and np.all(np.isfinite(plan.action))
+    assert np.all(np.abs(plan.action) <= 1.5)  # the task's control limits
+
+
+def test_the_client_refuses_a_reply_nested_too_deep():
+    """The reference client decodes replies with the same function as the server: a reply
+    nested 1000 deep is a BridgeError (malformed), not a RecursionError."""
+    context = zmq.Context()
+    fake = context.socket(zmq.ROUTER)
+    fake.setsockopt(zmq.LINGER, 0)
+    port = fake.bind_to_random_port("tcp://127.0.0.1")
+
+    def answer() -> None:
+        if fake.poll(20_000):
+            identity, *_ = fake.recv_multipart()
+            fake.send_multipart([identity, b"", b"[" * 1000 + b"]" * 1000])
+
+    thread = threading.Thread(target=answer)
+    thread.start()
+    try:
+        with BridgeClient(f"tcp://127.0.0.1:{port}", timeout_s=20.0) as client, \
+                pytest.raises(BridgeError, match="nested") as err:
+            client.hello()
+        assert err.value.code == "malformed"
+    finally:
+        thread.join()
+        fake.close()
+        context.term()
 
 
 def test_non_finite_numbers_are_sent_as_null():

@@ -3,7 +3,8 @@
 Every message carries ``"schema": "mppi_gym.bridge"``, ``"version": 1``, a ``"type"`` and the
 client's request ``"id"`` (an int; a reply carries its request's id, so a client can drop a
 stale reply). Arrays are JSON lists of numbers (float64 round-trips exactly); a number that is
-not finite (an infinite ``min_cost``) is ``null``.
+not finite (an infinite ``min_cost``) is ``null``. Lists and objects nest at most
+:data:`MAX_DEPTH` deep (the message itself is depth 1).
 
 Requests (client -> server):
 
@@ -40,14 +41,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ERROR_CODES", "REQUEST_TYPES", "SCHEMA", "VERSION", "BridgeError", "decode",
-           "encode", "error_reply", "message", "numbers"]
+__all__ = ["ERROR_CODES", "MAX_DEPTH", "REQUEST_TYPES", "SCHEMA", "VERSION", "BridgeError",
+           "decode", "encode", "error_reply", "message", "numbers"]
 
 SCHEMA = "mppi_gym.bridge"
 VERSION = 1
 REQUEST_TYPES = ("hello", "plan", "reset")
+# The schema's fixed fields nest 3 deep at most (a plan reply's (T, nu) rows); 32 leaves room
+# for a hello's env_kwargs of any option while keeping the parser and the field checks, which
+# recurse, far from Python's recursion limit (1000), which a message nested 1000 deep hits in
+# json.loads and an obs nested 500 deep in the field checks (a RecursionError each).
+MAX_DEPTH = 32
 ERROR_CODES = {
-    "malformed": "not one UTF-8 JSON object (or not one payload frame)",
+    "malformed": "not one UTF-8 JSON object (or not one payload frame, or nested deeper than "
+                 "MAX_DEPTH)",
     "too_large": "longer than the server's max_message_bytes",
     "schema": "no 'schema': 'mppi_gym.bridge'",
     "version": "a schema version this server does not speak",
@@ -117,15 +124,22 @@ def decode(data: bytes, max_bytes: int | None = None,
         msg = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as err:
         raise BridgeError("malformed", f"not UTF-8 JSON: {err}") from None
+    except RecursionError:  # nested about 1000 deep: past the parser's own limit
+        raise BridgeError("malformed", f"lists or objects nested deeper than {MAX_DEPTH}; "
+                          "send a flat message of this schema") from None
     if not isinstance(msg, dict):
         raise BridgeError("malformed", f"a JSON {type(msg).__name__}, not an object")
+    if _nested_deeper(msg, MAX_DEPTH):
+        raise BridgeError("malformed", f"lists or objects nested deeper than {MAX_DEPTH}; "
+                          "send a flat message of this schema",
+                          _int_or_none(msg.get("id")))
     rid = msg.get("id")
     if rid is not None and (not isinstance(rid, int) or isinstance(rid, bool)):
         raise BridgeError("field", f"'id' must be an int or null, got {rid!r}")
     if msg.get("schema") != SCHEMA:
         raise BridgeError("schema", f"'schema' must be {SCHEMA!r}, got "
                           f"{msg.get('schema')!r}", rid)
-    if msg.get("version") != VERSION:
+    if type(msg.get("version")) is not int or msg["version"] != VERSION:  # true == 1 in Python
         raise BridgeError("version", f"this side speaks version {VERSION} of {SCHEMA}, the "
                           f"message is version {msg.get('version')!r}", rid)
     if types is not None and msg.get("type") not in types:
@@ -151,12 +165,34 @@ def numbers(msg: Mapping[str, Any], key: str, shape: tuple[int, ...],
     except ValueError:  # ragged nesting
         raise BridgeError(code, f"{key!r} is not a rectangular array: {_preview(value)}",
                           rid) from None
+    except OverflowError:  # an integer literal past float64's range (JSON allows any)
+        raise BridgeError(code, f"{key!r} holds an integer beyond float64's range: "
+                          f"{_preview(value)}", rid) from None
     if array.shape != shape:
         raise BridgeError(code, f"{key!r} has shape {array.shape}, expected {shape}", rid)
     return array
 
 
 _NUMBER_TYPES = (float, int)  # exact types: bool (a subclass of int) is not a number here
+
+
+def _nested_deeper(value: dict[str, Any] | list[Any], limit: int) -> bool:
+    """Whether lists and objects nest more than ``limit`` deep in ``value`` (depth 1); level
+    by level, without recursion, so that any depth is measured."""
+    level: list[Any] = [value]
+    depth = 1
+    while level:
+        if depth > limit:
+            return True
+        level = [child for v in level for child in (v.values() if isinstance(v, dict) else v)
+                 if isinstance(child, list | dict)]
+        depth += 1
+    return False
+
+
+def _int_or_none(value: Any) -> int | None:
+    """A request id as it may be echoed: an int (not a bool), else None."""
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
 def _only_numbers(value: Any) -> bool:

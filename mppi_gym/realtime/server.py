@@ -85,6 +85,18 @@ class BridgeSettings:
                                  f"{value!r}")
 
 
+def _finite_number(value: Any) -> float | None:
+    """``value`` as a finite float, or None for anything else (a bool, a string, an infinity,
+    an integer past float64's range)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
 @dataclasses.dataclass
 class _Request:
     envelope: list[bytes]  # [identity] or [identity, b""] (a REQ socket's delimiter)
@@ -225,7 +237,14 @@ class PlannerServer:
                 self._reply(r, error_reply(r.msg.get("id"), "superseded", "a newer plan "
                                            "request of this client came first"))
             else:
-                self._reply(r, self._answer(r, dropped[r.envelope[0]]))
+                try:
+                    reply = self._answer(r, dropped[r.envelope[0]])
+                except Exception as err:  # a request no check foresaw: answer it, serve on
+                    self.counts["internal"] += 1
+                    traceback.print_exc()
+                    reply = error_reply(r.msg.get("id") if r.msg else None, "internal",
+                                        f"{type(err).__name__}: {err}")
+                self._reply(r, reply)
 
     def _answer(self, r: _Request, superseded: int) -> dict[str, Any]:
         msg = r.msg
@@ -242,9 +261,10 @@ class PlannerServer:
             if not np.all(np.isfinite(obs)):
                 raise BridgeError("observation", "'obs' holds NaN, inf or null at indices "
                                   f"{np.flatnonzero(~np.isfinite(obs)).tolist()}", rid)
-            stamp = msg.get("time", 0.0)
-            if not isinstance(stamp, int | float) or isinstance(stamp, bool):
-                raise BridgeError("field", f"'time' must be a number, got {stamp!r}", rid)
+            stamp = _finite_number(msg.get("time", 0.0))
+            if stamp is None:  # echoed in the reply, where the client reads it as a float
+                raise BridgeError("field", "'time' must be a finite number, got "
+                                  f"{msg.get('time')!r}", rid)
             reset = msg.get("reset", False)
             if not isinstance(reset, bool):
                 raise BridgeError("field", f"'reset' must be true or false, got {reset!r}", rid)
