@@ -401,6 +401,27 @@ def test_serve_command(obs, capsys):
     assert f"on {address}" in err and "stopped; " in err and proc.returncode == 0
 
 
+def test_bridge_client_script_without_a_server_says_so_in_one_line(capsys):
+    """No server: the script waits --wait seconds for its hello, then one line and exit 1 (the
+    command line was fine); a bad --connect is exit 2, argparse's status for a bad one."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "bridge_client.py"
+    spec = importlib.util.spec_from_file_location("bridge_client", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    address = f"tcp://127.0.0.1:{free_port()}"
+    assert script.main(["--connect", address, "--wait", "0.2"]) == 1
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+    assert captured.err.startswith("error: no reply from " + address) and "--wait" in \
+        captured.err
+    with pytest.raises(SystemExit) as stop:
+        script.main(["--connect", "nonsense"])
+    assert stop.value.code == 2 and "cannot connect" in capsys.readouterr().err
+
+
 def test_client_errors():
     with pytest.raises(ValueError, match="timeout_s"):
         BridgeClient("tcp://127.0.0.1:1", timeout_s=0.0)
