@@ -246,6 +246,30 @@ def test_view_serves_a_page_and_steps(capsys):
     assert capsys.readouterr().out.strip().startswith("http://127.0.0.1:")
 
 
+def test_the_live_plots_count_plans_on_their_x_axis_not_dates(world, agent):
+    """uPlot takes an x scale for UNIX time unless told otherwise (plan numbers read as
+    12:10am 1/1/70): every plot's x scale is plain numbers, its x axis labelled with plans,
+    and the x values the page gets are the plan numbers."""
+    pytest.importorskip("viser")
+    from mppi_gym.viewer.web import PLOTS, WebViewer
+
+    viewer = WebViewer(agent.task, port=0)
+    try:
+        assert set(viewer.plots) == {key for key, _ in PLOTS}
+        for key, plot in viewer.plots.items():
+            assert plot.scales is not None and plot.scales["x"]["time"] is False, key
+            assert plot.axes is not None and "plan" in plot.axes[0]["label"], key
+        obs, _ = world.reset(seed=0)
+        qpos = agent.task.split_obs(obs).qpos
+        for _ in range(3):
+            agent.act(obs)
+            viewer.show_plan(qpos, agent.last, force=True)
+        for plot in viewer.plots.values():
+            np.testing.assert_array_equal(plot.data[0], [1.0, 2.0, 3.0])
+    finally:
+        viewer.close()
+
+
 def test_run_realtime_viewer_shows_the_plans_and_moves_the_goal(capsys):
     pytest.importorskip("viser")
     from mppi_gym.realtime import AgentPlanner, RealtimeLoop

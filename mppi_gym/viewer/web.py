@@ -164,8 +164,12 @@ class WebViewer:
                 {name: float(h.value) for name, h in self.weight_inputs.items()}))
         with gui.add_folder("Plots"):
             empty = (np.zeros(0), np.zeros(0))
+            # uPlot takes an x scale for UNIX time unless told otherwise and would label plan
+            # numbers as dates (12:10am 1/1/70): the x here counts plans.
             self.plots = {key: gui.add_uplot(
                 empty, ({"label": "plan"}, {"label": label, "stroke": "#1c7ed6", "width": 2}),
+                scales={"x": {"time": False, "auto": True}},
+                axes=({"label": "plan number"}, {"label": label}),
                 title=label, aspect=2.0) for key, label in PLOTS}
 
     def show_status(self, **fields: str) -> None:
