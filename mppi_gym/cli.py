@@ -175,11 +175,12 @@ class _Episodes:
 def cmd_run(args: argparse.Namespace) -> int:
     """MPPI on ``args.id`` for ``args.episodes`` episodes. 0 when all ran; on Ctrl-C (130) or
     an error (raised on, with its traceback) the finished episodes stay in the report, which
-    says that the run is incomplete and why."""
+    says that the run is incomplete and why. A report the system refuses to write is one
+    ``error:`` line (status 2)."""
     _check_id(args.id)
     check_realtime_arguments(args)
     check_viewer_arguments(args)
-    from mppi_gym.bench.report import IncrementalReport
+    from mppi_gym.bench.report import IncrementalReport, ReportWriteError
     from mppi_gym.evaluation import run_episodes, run_record, summarize
 
     env, agent = _world_and_agent(args)
@@ -199,6 +200,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                        **run_record(args.id, args.env_kwargs, agent, [])}
             episodes.report = IncrementalReport(args.json, payload, command)
         run_episodes(env, agent, args.episodes, args.seed, progress=episodes)
+    except ReportWriteError as err:  # the path passed its check, the system refused later
+        raise SystemExit(f"error: {err} (after {len(episodes.results)} of {args.episodes} "
+                         "episodes)") from None
     except KeyboardInterrupt:
         episodes.stopped("KeyboardInterrupt", args)
         return 130

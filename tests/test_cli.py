@@ -183,6 +183,39 @@ def test_an_unwritable_folder_is_refused(tmp_path, capsys):
     assert f"directory {folder} is not writable" in line
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_a_folder_nothing_can_be_made_in_is_refused_even_for_root(capsys):
+    # os.access says root may write into /proc; making a file there fails for everyone.
+    line = user_error(capsys, [*SHORT, "--json", "/proc/run.json"])
+    assert line.startswith("error: argument --json: cannot write '/proc/run.json': "
+                           "directory /proc is not writable"), line
+    assert not list(Path.cwd().glob(".mppi_gym_probe_*"))
+
+
+def test_a_report_the_system_refuses_mid_run_is_one_error_line(tmp_path, capsys, monkeypatch):
+    import mppi_gym.evaluation
+
+    folder = tmp_path / "out"
+    path = folder / "run.json"
+    real, calls = mppi_gym.evaluation.run_episode, []
+
+    def run_episode(env, policy, seed):
+        calls.append(seed)
+        if len(calls) == 2:  # the folder turns into a file: the next rewrite must fail
+            for f in folder.iterdir():
+                f.unlink()
+            folder.rmdir()
+            folder.write_text("")
+        return real(env, policy, seed)
+
+    monkeypatch.setattr(mppi_gym.evaluation, "run_episode", run_episode)
+    assert main([*SHORT, "--episodes", "3", "--json", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith(
+        f"error: cannot write '{path}': ") and "(after 2 of 3 episodes)" in err
+
+
 def test_an_option_checked_only_at_reset_fails_before_the_planner_is_built(capsys,
                                                                           monkeypatch):
     from mppi_gym.tasks.point_nav import PointNavTask

@@ -375,6 +375,16 @@ def test_bad_input_is_one_line_before_any_episode(case, tmp_path, sb3_models, no
     assert not (tmp_path / "out" / "episodes.json").exists()
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_an_out_folder_nothing_can_be_made_in_is_refused_even_for_root(no_episodes, capsys):
+    # os.access says root may write into /proc; making the folder there fails for everyone.
+    assert run(["eval", ENV, "--agent", "random", *SHORT, "--out", "/proc/eval_out"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: argument --out: --out /proc/eval_out: "
+                                               "cannot write "), err
+    assert "directory /proc is not writable" in err[0]
+
+
 def test_ctrl_c_keeps_the_finished_episodes(tmp_path, monkeypatch, capsys):
     import mppi_gym.evaluation
 

@@ -271,21 +271,35 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from mppi_gym.bench.eval_trace import TraceRecorder
     from mppi_gym.bench.eval_video import Mp4Writer, release_renderer, render_frame
-    from mppi_gym.bench.report import IncrementalReport
+    from mppi_gym.bench.report import IncrementalReport, ReportWriteError
     from mppi_gym.evaluation import run_episodes, summarize
 
     env, agents = _setup(args)
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:  # the folder passed its check, the system refused now
+        for agent in agents:
+            agent.close()
+        env.close()
+        raise SystemExit(f"error: --out {out}: cannot make the folder: "
+                         f"{err.strerror or err}") from None
     fps = float(env.metadata.get("render_fps") or 30)
     dt = float(env.unwrapped.dt)
     quiet = args.json
     entries = [{"label": a.spec.label, "spec": a.spec.text, "kind": a.spec.kind,
                 "settings": a.settings, "summary": None} for a in agents]
-    report = IncrementalReport(out / REPORT, {
-        "complete": False, "stopped": None, "env_id": args.id, "env_kwargs": args.env_kwargs,
-        "seed": args.seed, "episodes_per_agent": args.episodes, "agents": entries,
-        "episodes": [], "files": []}, "mppi-gym " + shlex.join(args.argv))
+    try:
+        report = IncrementalReport(out / REPORT, {
+            "complete": False, "stopped": None, "env_id": args.id,
+            "env_kwargs": args.env_kwargs, "seed": args.seed,
+            "episodes_per_agent": args.episodes, "agents": entries, "episodes": [],
+            "files": []}, "mppi-gym " + shlex.join(args.argv))
+    except ReportWriteError as err:
+        for agent in agents:
+            agent.close()
+        env.close()
+        raise SystemExit(f"error: {err}") from None
     show = progress_enabled(sys.stderr, args.json)
     runs: list[AgentRun] = []
     recorder: TraceRecorder | None = None
@@ -318,6 +332,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
                 run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
                              recorder=recorder)
+    except ReportWriteError as err:  # the path passed its check, the system refused later
+        raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:
         report.doc["stopped"] = "KeyboardInterrupt"
         code = 130

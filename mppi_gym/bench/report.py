@@ -14,6 +14,7 @@ import dataclasses
 import json
 import math
 import os
+import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -47,7 +48,8 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
     folders created), else a one-line ``ValueError``: for checking before a run, not after it.
 
     The file must be a regular file if it is there, and the nearest existing folder above it
-    a writable folder (the report goes to a temporary file next to it, then is renamed).
+    a folder a file can be made in (the report goes to a temporary file next to it, then is
+    renamed): tried by making one and removing it.
     """
     target = Path(path)
     if str(path) == "" or target.is_dir():
@@ -59,8 +61,15 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
         folder = folder.parent
     if not folder.is_dir():
         raise ValueError(f"cannot write {str(path)!r}: {folder} is a file, not a directory")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"cannot write {str(path)!r}: directory {folder} is not writable")
+    # A real file, made and removed: os.access answers from the permission bits, which say
+    # yes to root even where nothing can be made (/proc, a read-only mount).
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".mppi_gym_probe_", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise ValueError(f"cannot write {str(path)!r}: directory {folder} is not writable "
+                         f"({err.strerror or err})") from None
     return target
 
 
@@ -77,13 +86,23 @@ def report_document(payload: Mapping[str, Any], command: str) -> dict[str, Any]:
     return {"date": now_utc(), "command": command, "machine": machine_info(), **payload}
 
 
+class ReportWriteError(OSError):
+    """A report could not be written (a full disk, a folder gone or replaced mid-run): one
+    line naming the file and the system's reason, for a command's ``error:`` line."""
+
+
 def write_json(path: str | os.PathLike[str], doc: Mapping[str, Any]) -> None:
-    """Write ``doc`` as indented JSON to ``path`` atomically, creating its folder."""
+    """Write ``doc`` as indented JSON to ``path`` atomically, creating its folder; a
+    :class:`ReportWriteError` where the system refuses."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(doc, indent=2, default=jsonable) + "\n"
     tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2, default=jsonable) + "\n")
-    tmp.replace(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text)
+        tmp.replace(target)
+    except OSError as err:
+        raise ReportWriteError(f"cannot write {str(path)!r}: {err.strerror or err}") from err
 
 
 def write_report(path: str | os.PathLike[str], payload: Mapping[str, Any], command: str) -> None:
