@@ -241,6 +241,24 @@ def test_a_missing_engine_package_is_a_user_error(capsys, no_warp, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("module", ["mppi_gym.engines.mjx", "mppi_gym.agents.brax_env"])
+def test_importing_mjx_without_warp_prints_nothing_on_stdout(module):
+    # mujoco.mjx print()s "Failed to import warp" where warp is missing; stdout is a command's
+    # result (eval --json), so that goes to stderr. A fresh interpreter: MJX prints only once.
+    import importlib.util
+    import subprocess
+
+    if module.endswith("brax_env") and importlib.util.find_spec("brax") is None:
+        pytest.skip("brax is not installed")
+    code = ("import sys; sys.modules['warp'] = None; sys.modules['mujoco_warp'] = None; "
+            f"import {module}")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout == ""
+    assert "Failed to import warp" in out.stderr  # said, on stderr
+
+
 def test_env_kwargs_reach_the_env(tmp_path):
     path = tmp_path / "push.json"
     assert main(["run", "mppi_gym/PandaPush-v0", "--episodes", "1", "--samples", "16",

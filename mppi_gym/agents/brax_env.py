@@ -55,11 +55,11 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from mppi_gym.agents.brax_features import JAX_FEATURES, ArmGaps
 from mppi_gym.agents.sb3_features import FeatureMap, feature_map
 from mppi_gym.engines.base import Trajectory
+from mppi_gym.engines.mjx_import import mjx  # first, as brax imports MJX: prints to stderr
 
 try:
     from brax.envs import base as envs_base

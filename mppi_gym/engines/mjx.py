@@ -14,7 +14,6 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from mppi_gym.engines.base import (
     Engine,
@@ -24,6 +23,7 @@ from mppi_gym.engines.base import (
     apply_edits,
     copies_with_solver_iterations,
 )
+from mppi_gym.engines.mjx_import import mjx  # MJX's import-time prints go to stderr
 from mppi_gym.settings import MjxSettings
 
 
