@@ -43,3 +43,33 @@ def test_the_estimate_covers_the_recorded_rollouts_and_grows_with_k(name, settin
     finally:
         small.close()
         large.close()
+
+
+def test_an_address_space_limit_bounds_the_check():
+    # Under `ulimit -v` the machine's free memory is not what an allocation can get: a K the
+    # limit cannot hold must be refused by the check, not fail (or abort) while allocating.
+    # A fresh interpreter, as the limit cannot be lifted again.
+    import subprocess
+    import sys
+
+    code = f"""
+import resource
+import mujoco
+from mppi_gym.engines import make_engine
+from mppi_gym.engines.base import available_host_memory
+from mppi_gym.settings import MujocoSettings
+vm = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
+          if line.startswith("VmSize:"))
+resource.setrlimit(resource.RLIMIT_AS, (vm + 2**29, resource.RLIM_INFINITY))
+left = available_host_memory()
+assert 0 < left <= 2**29, left
+model = mujoco.MjModel.from_xml_string({PUSHER_XML!r})
+try:  # about 1.7 GiB of buffers: over the limit, far under the machine's free memory
+    make_engine("mujoco", [model], 100_000, 64, 1, MujocoSettings(nthread=1))
+except ValueError as err:
+    print(err)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "needs at least 1." in out.stdout and "GiB is free" in out.stdout, out.stdout

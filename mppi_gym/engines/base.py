@@ -205,8 +205,20 @@ class Engine(abc.ABC):
 
 
 def available_host_memory() -> int | None:
-    """Bytes of host memory available to new allocations (Linux: MemAvailable); None if the
-    platform does not say."""
+    """Bytes of host memory new allocations can get: the smaller of what the machine has free
+    (Linux: MemAvailable) and what the process's address-space limit (``ulimit -v``,
+    RLIMIT_AS) leaves above its current virtual size; None if the platform says neither.
+
+    Under an address-space limit the machine's free memory is not the bound: an allocation
+    past the limit fails inside XLA or MuJoCo and aborts the process, so the check must see
+    the limit to refuse such a K with an error instead.
+    """
+    bounds = [b for b in (_free_memory(), _address_space_left()) if b is not None]
+    return min(bounds) if bounds else None
+
+
+def _free_memory() -> int | None:
+    """The machine's free memory in bytes (Linux: MemAvailable), None if unknown."""
     try:
         with open("/proc/meminfo") as f:
             for line in f:
@@ -218,6 +230,26 @@ def available_host_memory() -> int | None:
         return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
         return None
+
+
+def _address_space_left() -> int | None:
+    """Bytes the soft RLIMIT_AS leaves above the process's virtual size (VmSize), 0 at worst;
+    the limit itself where the size is unknown; None without a limit."""
+    try:
+        import resource  # POSIX only
+    except ImportError:
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return None
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmSize:"):
+                    return max(0, soft - int(line.split()[1]) * 1024)
+    except OSError:
+        pass
+    return int(soft)  # no way to know how much of it is used: at most all of it
 
 
 def primitive_geom_edits(
