@@ -146,3 +146,44 @@ def test_the_world_reports_its_own_instability():
 def test_state_bound_is_checked():
     with pytest.raises(ValueError, match="state_bound must be finite and > 0, got -1"):
         MPPIConfig(state_bound=-1.0)
+
+
+@pytest.mark.parametrize("nthread", [1, 2], ids=["one thread", "rollout's threads"])
+def test_mujocos_warnings_are_counted_and_shown_once(nthread, tmp_path, monkeypatch, capfd):
+    # One observation with a huge qvel warns in every one of the K rollouts (rollout resets
+    # its MjData for each): counted into the plan, one Python warning per agent, nothing on
+    # the console from MuJoCo C and no MUJOCO_LOG.TXT in the working directory.
+    monkeypatch.chdir(tmp_path)
+    agent = MPPIAgent(BlowUp(), engine="mujoco", settings=MujocoSettings(nthread=nthread))
+    k = agent.config.num_samples
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")  # so that a second warning would be seen
+            for _ in range(3):
+                agent.act(obs(agent.task, qvel=1e30))
+                assert agent.last.num_warnings == k
+        shown = [str(w.message) for w in caught if "MuJoCo warned" in str(w.message)]
+        assert len(shown) == 1 and f"MuJoCo warned {k} times" in shown[0]
+        assert "QVEL" in shown[0]
+        # Calm controls from a calm state: the next rollout has nothing to count.
+        agent.engine.rollout(State(np.zeros(1), np.zeros(1)), np.zeros((k, 4, 1)))
+        assert agent.engine.last_warnings == ()
+    finally:
+        agent.close()
+    out, err = capfd.readouterr()
+    assert "Nan, Inf or huge value" not in out + err
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert mujoco.get_mju_user_warning() is None  # put back as it was
+
+
+def test_a_warning_handler_set_by_the_user_still_gets_mujocos_warnings():
+    seen: list[str] = []
+    mujoco.set_mju_user_warning(seen.append)
+    try:
+        engine = MujocoEngine([mujoco.MjModel.from_xml_string(XML)], 4, 5, 1,
+                              MujocoSettings(nthread=1))
+        engine.rollout(State(np.zeros(1), np.array([1e30])), np.zeros((4, 5, 1)))
+        assert len(engine.last_warnings) == 4 and seen == list(engine.last_warnings)
+        assert mujoco.get_mju_user_warning() == seen.append
+    finally:
+        mujoco.set_mju_user_warning(None)

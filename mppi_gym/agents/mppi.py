@@ -67,6 +67,9 @@ class PlanDiagnostics:
             MuJoCo); their cost counts as infinite, so they are among those not finite.
         num_rolled: rollouts the engine ran (K, unless a time budget left some out: those
             count as infinite too).
+        num_warnings: warnings MuJoCo C raised during the rollout, one per rollout and kind
+            (the ``mujoco`` engine; 0 for engines that do not run MuJoCo C). The agent shows
+            the first plan's that has any as one ``RuntimeWarning``, then only counts them.
         costs: (K,) rollout costs S.
         weights: (K,) importance weights.
         controls: (K, T, nu) sampled control sequences V.
@@ -85,6 +88,7 @@ class PlanDiagnostics:
     num_finite: int
     num_diverged: int
     num_rolled: int
+    num_warnings: int
     costs: Any
     weights: Any
     controls: Any
@@ -186,6 +190,7 @@ class MPPIAgent:
         # The goal on the device, uploaded again only when the observation's goal changes.
         self._goal: tuple[np.ndarray, jax.Array] | None = None
         self.last: PlanDiagnostics | None = None
+        self._warned_mujoco = False  # MuJoCo's warnings are shown once per agent
 
     # ------------------------------------------------------------------ setup
 
@@ -272,6 +277,8 @@ class MPPIAgent:
         timer = self.stage_timer
         t = time.perf_counter()
         traj = self.engine.rollout(State(parts.qpos, parts.qvel), current.controls)
+        # Engines on MuJoCo C hand over its warnings instead of printing K of them.
+        mujoco_warnings: tuple[str, ...] = getattr(self.engine, "last_warnings", ())
         if timer is not None:
             t = _mark(timer, "rollout", t)
         if self._goal is None or not np.array_equal(parts.goal, self._goal[0]):
@@ -308,9 +315,17 @@ class MPPIAgent:
             eta=float(eta), beta=float(beta), min_cost=float(min_cost), ess=float(ess),
             plan_time_s=time.perf_counter() - start, num_finite=num_finite,
             num_diverged=num_diverged, num_rolled=num_rolled,
+            num_warnings=len(mujoco_warnings),
             costs=out["costs"], weights=out["weights"], controls=current.controls,
             rollouts=traj, plan=plan,
         )
+        if mujoco_warnings and not self._warned_mujoco:
+            self._warned_mujoco = True
+            warnings.warn(
+                f"MuJoCo warned {len(mujoco_warnings)} times in this plan's "
+                f"{self.config.num_samples} rollouts (once per rollout and kind; the first: "
+                f"{mujoco_warnings[0]!r}). Shown once for this agent: later plans count them "
+                "in agent.last.num_warnings", RuntimeWarning, stacklevel=3)
         return np.asarray(action, dtype=np.float32)
 
     def act(self, obs: Any) -> np.ndarray:

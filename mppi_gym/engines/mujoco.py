@@ -2,15 +2,25 @@
 
 The reference engine, and the default on a machine without a GPU. Each rollout k gets the
 compiled variant k mod V, so domain randomization costs nothing extra per step.
+
+MuJoCo C warns (``mj_warning``: a NaN, inf or huge state, a full contact buffer, ...) once per
+MjData and kind, and ``mujoco.rollout`` resets its MjData for every rollout, so one bad state
+warns K times, each printed and appended to MUJOCO_LOG.TXT in the working directory. During a
+rollout the engine takes the warnings instead (:func:`counted_warnings`) and hands them over in
+:attr:`MujocoEngine.last_warnings`; the agent counts them and says so once.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import functools
 import itertools
 import os
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -19,17 +29,72 @@ from mujoco import rollout as mj_rollout
 from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory, apply_edits
 from mppi_gym.settings import MujocoSettings
 
+# The one process-wide mju_user_warning handler, installed only while some rollout runs (and
+# the handler that was there before put back after the last one): nothing is set at import.
+_warning_lock = threading.Lock()
+_warning_sinks: dict[int, list[str]] = {}
+_previous_handler: Any = None
+
+
+def _on_warning(message: str) -> None:
+    # Called by MuJoCo C, from rollout's native threads too, with the GIL held (the bindings
+    # take it before calling into Python): appending to a list needs no lock of its own. A
+    # warning raised while two rollouts overlap in time counts for both.
+    for sink in list(_warning_sinks.values()):
+        sink.append(message)
+    if _previous_handler is not None:  # a handler the user set keeps getting every message
+        _previous_handler(message)
+
+
+@contextlib.contextmanager
+def counted_warnings() -> Iterator[list[str]]:
+    """Collect MuJoCo C's warnings into the list yielded instead of printing them and
+    writing MUJOCO_LOG.TXT; the handler that was set before is restored (and still called)."""
+    global _previous_handler
+    sink: list[str] = []
+    with _warning_lock:
+        if not _warning_sinks:
+            _previous_handler = mujoco.get_mju_user_warning()
+            mujoco.set_mju_user_warning(_on_warning)
+        _warning_sinks[id(sink)] = sink
+    try:
+        yield sink
+    finally:
+        with _warning_lock:
+            del _warning_sinks[id(sink)]
+            if not _warning_sinks:
+                mujoco.set_mju_user_warning(_previous_handler)
+                _previous_handler = None
+
+
+def _counting_warnings(rollout: Callable[..., Trajectory]) -> Callable[..., Trajectory]:
+    """``rollout`` with MuJoCo's warnings taken into ``engine.last_warnings``."""
+
+    @functools.wraps(rollout)
+    def wrapper(self: MujocoEngine, state: State, controls: np.ndarray) -> Trajectory:
+        with counted_warnings() as seen:
+            traj = rollout(self, state, controls)
+        self.last_warnings = tuple(seen)
+        return traj
+
+    return wrapper
+
 
 class MujocoEngine(Engine):
     """Rolls out on CPU threads through ``mujoco.rollout.Rollout``.
 
     Settings: :class:`~mppi_gym.settings.MujocoSettings` (``nthread``: worker threads, default
     one per CPU core).
+
+    Attributes:
+        last_warnings: MuJoCo C's warnings during the last rollout, one per rollout and kind
+            (e.g. K times "Nan, Inf or huge value in QVEL ..." from one bad state).
     """
 
     name = "mujoco"
     Settings = MujocoSettings
     settings: MujocoSettings
+    last_warnings: tuple[str, ...] = ()
 
     def __init__(
         self,
@@ -91,6 +156,7 @@ class MujocoEngine(Engine):
         mujoco.mj_getState(self.model, d, out, self._spec)
         return out
 
+    @_counting_warnings
     def rollout(self, state: State, controls: np.ndarray) -> Trajectory:
         self.check_inputs(state, controls)
         x0 = self.initial_state(state)[None]
