@@ -8,6 +8,7 @@ write, not how well the agents do.
 from __future__ import annotations
 
 import ctypes.util
+import dataclasses
 import io
 import json
 import os
@@ -141,6 +142,22 @@ def test_agent_specs_parse_and_name_what_is_wrong(tmp_path):
         parse_agent_specs("random,random")
 
 
+def test_checkpoints_of_training_runs_are_labelled_by_their_run(tmp_path):
+    # train_sb3.py writes RUN/model.zip beside RUN/report.json, train_brax.py RUN/X.npz beside
+    # RUN/X.json: every SB3 run's file is model.zip, so the run names the agent in plots.
+    for run, name, report in [("sac_a", "model.zip", "report.json"),
+                              ("sac_b", "model.zip", "report.json"),
+                              ("ppo_c", "brax_ppo.npz", "brax_ppo.json")]:
+        (tmp_path / run).mkdir()
+        (tmp_path / run / name).write_bytes(b"")
+        (tmp_path / run / report).write_text("{}")
+    (tmp_path / "loose").mkdir()
+    (tmp_path / "loose" / "model.zip").write_bytes(b"")  # no report: not a run's folder
+    specs = parse_agent_specs(f"sb3:{tmp_path}/sac_a/model.zip,sb3:{tmp_path}/sac_b/model.zip,"
+                              f"brax:{tmp_path}/ppo_c/brax_ppo.npz,sb3:{tmp_path}/loose/model.zip")
+    assert [s.label for s in specs] == ["sb3:sac_a", "sb3:sac_b", "brax:ppo_c", "sb3:model"]
+
+
 def test_sb3_algorithm_comes_from_the_saved_file(sb3_models):
     from stable_baselines3.common.save_util import load_from_zip_file
 
@@ -270,6 +287,20 @@ def test_eval_random_writes_report_plots_and_a_video(tmp_path, monkeypatch, caps
     assert np.abs(frames[-1].astype(int) - frames[0]).max() > 30  # the robot moved
     g = frames[0].astype(int)
     assert np.any((g[..., 1] > g[..., 0] + 50) & (g[..., 1] > g[..., 2] + 50))  # the goal
+
+
+def test_an_episodes_first_act_is_recorded_apart(tmp_path):
+    from mppi_gym.bench.eval import episode_record
+    from mppi_gym.evaluation import EpisodeResult
+
+    # The first act of a run holds the JIT compilation: kept on its own, not only in a p99.
+    result = EpisodeResult(seed=0, steps=4, is_success=False, episode_return=0.0, metrics={},
+                           act_times_s=[0.3, 0.010, 0.012, 0.011])
+    record = episode_record("mppi", result, 0.1, None, tmp_path)
+    assert record["first_act_ms"] == pytest.approx(300.0)
+    assert record["act_ms_p50"] == pytest.approx(11.5)
+    empty = dataclasses.replace(result, steps=0, act_times_s=[])
+    assert episode_record("mppi", empty, 0.1, None, tmp_path)["first_act_ms"] is None
 
 
 def test_eval_mppi_plots_the_planner(tmp_path, capsys):
