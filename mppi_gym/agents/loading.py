@@ -45,7 +45,8 @@ class AgentSpec:
         path: the checkpoint (sb3, brax), else None.
         algo: the SB3 algorithm named in the spec, or None (read from the file).
         text: the spec as written.
-        label: a short unique name for tables, plots and file names.
+        label: a short unique name for tables, plots and file names: the kind and the run
+            (the checkpoint's folder, beside its training report) or the file's stem.
     """
 
     kind: str
@@ -88,7 +89,16 @@ def parse_agent_spec(text: str) -> AgentSpec:
                                  f"of {', '.join(ALGORITHMS)}")
             algo, rest = head.upper(), tail
     path = _checkpoint(text, rest, ".zip" if kind == "sb3" else "")
-    return AgentSpec(kind, path, algo, text, label=f"{kind}:{path.stem}")
+    return AgentSpec(kind, path, algo, text, label=f"{kind}:{_run_name(kind, path)}")
+
+
+def _run_name(kind: str, path: Path) -> str:
+    """The name tables and plots give a checkpoint: its run's folder where it sits in one
+    (beside the report its training script wrote: ``report.json`` for SB3, ``<stem>.json``
+    for Brax), since those scripts name every checkpoint alike (``model.zip``); else its stem."""
+    report = path.parent / "report.json" if kind == "sb3" else path.with_suffix(".json")
+    folder = path.resolve().parent.name
+    return folder if report.is_file() and folder else path.stem
 
 
 def parse_agent_specs(text: str) -> list[AgentSpec]:
