@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import statistics
 import sys
 from collections import defaultdict
 from collections.abc import Sequence
@@ -93,13 +92,21 @@ def brax_training(doc: dict[str, Any]) -> dict[str, Any]:
             "device": doc["machine"].get("gpu") or doc["machine"]["cpu"]}
 
 
-def training_of(agent: dict[str, Any]) -> dict[str, Any]:
+def checkpoint(root: Path, agent: dict[str, Any]) -> Path:
+    """An agent's checkpoint: the one of its run under ``root/runs`` where there is one (a
+    compare run made in another checkout names that checkout's absolute path), else the path
+    its compare run names."""
+    path = Path(agent["settings"]["path"])
+    here = root / "runs" / path.parent.name / path.name
+    return here if path.parent.parent.name == "runs" and here.is_file() else path
+
+
+def training_of(agent: dict[str, Any], root: Path) -> dict[str, Any]:
     """What an agent's training cost, from the report its run wrote (empty for MPPI)."""
-    settings = agent["settings"]
     if agent["kind"] == "sb3":
-        report = Path(settings["path"]).parent / "report.json"
+        report = checkpoint(root, agent).parent / "report.json"
     elif agent["kind"] == "brax":
-        report = Path(settings["path"]).with_suffix(".json")
+        report = checkpoint(root, agent).with_suffix(".json")
     else:
         return {}
     if not report.is_absolute():
@@ -124,7 +131,24 @@ def training_of(agent: dict[str, Any]) -> dict[str, Any]:
             "device": device, "date": doc["date"], "command": doc["command"]}
 
 
-def agent_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
+def act_times(agent: dict[str, Any], eps: list[dict[str, Any]]) -> dict[str, Any]:
+    """An agent's act time in ms: p50 and p99 over every act of its run but the first (the
+    run's summary; each episode's p99 would let the first act's compilation pass for a p99),
+    and that first act on its own, None where the run did not record it (before eval wrote
+    ``first_act_ms``)."""
+    steady = agent["summary"]["act_ms"]
+    return {"act_ms_p50": steady["p50"], "act_ms_p99": steady["p99"],
+            "first_act_ms": eps[0].get("first_act_ms") if eps else None}
+
+
+def act_cell(row: dict[str, Any]) -> str:
+    """``first act / p50 / p99`` of a table row, "not recorded" for a run without it."""
+    first = row["first_act_ms"]
+    first_text = "not recorded" if first is None else f"{first:.1f}"
+    return f"{first_text} / {row['act_ms_p50']:.2f} / {row['act_ms_p99']:.2f}"
+
+
+def agent_rows(doc: dict[str, Any], root: Path) -> list[dict[str, Any]]:
     """One row per agent of a compare report: its metrics over the episodes and its budget."""
     by_agent: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for e in doc["episodes"]:
@@ -144,9 +168,8 @@ def agent_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
                                       for e in eps], 3),
                "contact_steps": stat([e.get("contact_count") for e in eps], 1),
                "control_effort": stat([e.get("control_effort") for e in eps], 3),
-               "act_ms_p50": statistics.median(e["act_ms_p50"] for e in eps),
-               "act_ms_p99": max(e["act_ms_p99"] for e in eps),
-               "training": training_of(agent)}
+               **act_times(agent, eps),
+               "training": training_of(agent, root)}
         if agent["kind"] == "mppi":
             config = agent["settings"]["config"]
             row["per_step"] = (f"K {config['num_samples']} × T {config['horizon']} rollouts "
@@ -257,12 +280,15 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
              "the reward an agent was trained on) through `mppi-gym compare`. Means ± std over "
              "episodes; time to success over the successful ones (n); control effort = "
              "mean((a / a_max)^2) per step, 0 idle and 1 at the limits; act time on the "
-             "machine of the compare run.", ""]
+             "machine of the compare run: the run's first act (JIT compilation included; "
+             "\"not recorded\" for runs made before eval kept it apart), then p50 and p99 "
+             "over all the other acts of the run.", ""]
     for folder, rows in tasks.items():
         lines += [f"## {task_title(*TASKS[folder])}", "", f"Compare run: {dates[folder]}.", "",
                   "| agent | success | time to success [s] | final goal distance [m] (push: the "
                   "object's) | "
-                  "contact steps | control effort | act p50 / p99 [ms] | trained on | "
+                  "contact steps | control effort | act [ms]: first (compilation) / p50 / "
+                  "p99 of the rest | trained on | "
                   "compute |", "|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             t = r["training"]
@@ -280,8 +306,7 @@ def markdown(tasks: dict[str, list[dict[str, Any]]], tried: dict[str, list[dict[
                 trained, compute = "-", "-"
             lines.append(f"| {r['agent']} | {r['successes']}/{r['episodes']} | "
                          f"{r['time_to_success']} | {r['goal_distance']} | {r['contact_steps']} "
-                         f"| {r['control_effort']} | {r['act_ms_p50']:.2f} / "
-                         f"{r['act_ms_p99']:.2f} | {trained} | {compute} |")
+                         f"| {r['control_effort']} | {act_cell(r)} | {trained} | {compute} |")
         lines.append("")
     lines += ["## Every SB3 training attempt", "",
               "Success of the best learning-curve checkpoint (`model`) and of the last weights "
@@ -328,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"error: {report} is a run of "
                                  f"{task_title(doc['env_id'], doc.get('env_kwargs') or {})}, "
                                  f"but {folder} is {task_title(env_id, options)}")
-            tasks[folder] = agent_rows(doc)
+            tasks[folder] = agent_rows(doc, root)
             dates[folder] = f"{doc['date']}, {doc['machine']['cpu']}, `{doc['command']}`"
     if not tasks:
         raise SystemExit(f"error: no <task>/episodes.json under {root}; run mppi-gym compare")

@@ -95,3 +95,32 @@ def test_rl_results_reports_brax_runs_with_their_budget(tmp_path, monkeypatch):
     assert (tmp_path / "point_nav" / "brax_curves.png").stat().st_size > 0
     doc = json.loads((tmp_path / "results.json").read_text())
     assert len(doc["brax_attempts"]["mppi_gym/PointNav-v0"]) == len(paths) + 3
+
+
+@pytest.mark.parametrize("first_act_ms", [None, 295.6], ids=["old run", "new run"])
+def test_rl_results_reports_the_first_act_apart_from_the_rest(tmp_path, first_act_ms):
+    # An episode's p99 holds the run's first act (JIT compilation) when that act is among its
+    # acts: the table takes p50 and p99 from the run's summary (first act left out) and shows
+    # the first act on its own, or says that an old run did not record it.
+    episode = {"agent": "mppi", "seed": 0, "is_success": True, "time_to_success": 1.0,
+               "goal_distance": 0.1, "contact_count": 0.0, "control_effort": 0.2,
+               "act_ms_p50": 10.0, "act_ms_p99": 295.6}
+    if first_act_ms is not None:
+        episode["first_act_ms"] = first_act_ms
+    doc = {"complete": True, "stopped": None, "env_id": "mppi_gym/PointNav-v0",
+           "env_kwargs": {}, "date": "2026-12-22", "machine": {"cpu": "cpu"}, "command": "c",
+           "agents": [{"label": "mppi", "kind": "mppi", "spec": "mppi",
+                       "settings": {"engine": "mujoco",
+                                    "config": {"num_samples": 8, "horizon": 4}},
+                       "summary": {"act_ms": {"p50": 10.5, "p99": 21.7}}}],
+           "episodes": [episode]}
+    (tmp_path / "point_nav").mkdir()
+    (tmp_path / "point_nav" / "episodes.json").write_text(json.dumps(doc))
+    assert _load("rl_results").main([str(tmp_path)]) == 0
+    (row,) = [line for line in (tmp_path / "RESULTS.md").read_text().splitlines()
+              if line.startswith("| mppi |")]
+    first = "not recorded" if first_act_ms is None else "295.6"
+    assert f"| {first} / 10.50 / 21.70 |" in row
+    (result,) = json.loads((tmp_path / "results.json").read_text())["tasks"][
+        "mppi_gym/PointNav-v0"]
+    assert (result["first_act_ms"], result["act_ms_p99"]) == (first_act_ms, 21.7)
