@@ -35,3 +35,46 @@ def test_the_example_registers_a_task_and_mppi_solves_it(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [line for line in out.stdout.splitlines() if line.startswith("seed ")]
     assert len(lines) == 3 and all("success True" in line for line in lines), out.stdout
+
+
+def test_the_rl_figures_are_those_of_the_results_tables():
+    # The README's SAC paragraph quotes benchmarks/rl/results.json (scripts/rl_results.py):
+    # each figure is rebuilt here from it, so a regenerated table that moves one fails here.
+    import json
+
+    results = json.loads((README.parent / "benchmarks" / "rl" / "results.json").read_text())
+
+    def row(task: str, agent: str) -> dict:
+        (found,) = [r for r in results["tasks"][task] if r["agent"] == agent]
+        return found
+
+    def score(r: dict) -> str:
+        return f"{r['successes']}/{r['episodes']}"
+
+    nav, reach = "mppi_gym/PointNav-v0", "mppi_gym/PandaReach-v0"
+    push = "mppi_gym/PandaPush-v0"
+    sac_nav = [row(nav, f"sb3: sac_point_nav_s{i}/model.zip") for i in (0, 1)]
+    sac_reach = [row(reach, f"sb3: sac_panda_reach_links_clearance_s{i}/model.zip")
+                 for i in (0, 1)]
+    sac_push = row(push, "sb3: sac_panda_push_s0/model.zip")
+    mppi_push = row(push, "mppi")
+    walls = [round(r["training"]["wall_s"] / 60) for r in sac_nav + sac_reach]
+    # The same seeds: PandaPush's compare run has seeds 0 to N - 1 for both agents.
+    assert sac_push["episodes"] == mppi_push["episodes"]
+    (attempt,) = [a for a in results["attempts"][push] if a["run"] == "sac_panda_push_s0"]
+    text = " ".join(README.read_text().split())
+    for figure in [
+        f"({min(walls)}-{max(walls)} min a run on PointNav and PandaReach)",
+        f"SAC reaches {score(sac_nav[0])} and {score(sac_nav[1])} on PointNav",
+        f"{score(sac_reach[0])} and {score(sac_reach[1])} on PandaReach",
+        f"against MPPI's {score(row(nav, 'mppi'))} and {score(row(reach, 'mppi'))} with no "
+        "training",
+        f"on PandaPush it reaches {score(sac_push)} on seeds 0-{sac_push['episodes'] - 1}, "
+        f"where MPPI reaches {score(mppi_push)} "
+        f"({attempt['successes']}/{attempt['episodes']} on seeds 0-99)",
+        f"**{score(sac_reach[0])}, {score(sac_reach[1])}** (best curve checkpoints, in the "
+        "compare run",
+        f"| {score(sac_push)} on seeds 0-{sac_push['episodes'] - 1} (MPPI {score(mppi_push)} "
+        f"on the same seeds); {attempt['successes']}/{attempt['episodes']} on seeds 0-99 |",
+    ]:
+        assert figure in text, figure
