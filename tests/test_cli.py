@@ -183,6 +183,39 @@ def test_an_unwritable_folder_is_refused(tmp_path, capsys):
     assert f"directory {folder} is not writable" in line
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_a_folder_nothing_can_be_made_in_is_refused_even_for_root(capsys):
+    # os.access says root may write into /proc; making a file there fails for everyone.
+    line = user_error(capsys, [*SHORT, "--json", "/proc/run.json"])
+    assert line.startswith("error: argument --json: cannot write '/proc/run.json': "
+                           "directory /proc is not writable"), line
+    assert not list(Path.cwd().glob(".mppi_gym_probe_*"))
+
+
+def test_a_report_the_system_refuses_mid_run_is_one_error_line(tmp_path, capsys, monkeypatch):
+    import mppi_gym.evaluation
+
+    folder = tmp_path / "out"
+    path = folder / "run.json"
+    real, calls = mppi_gym.evaluation.run_episode, []
+
+    def run_episode(env, policy, seed):
+        calls.append(seed)
+        if len(calls) == 2:  # the folder turns into a file: the next rewrite must fail
+            for f in folder.iterdir():
+                f.unlink()
+            folder.rmdir()
+            folder.write_text("")
+        return real(env, policy, seed)
+
+    monkeypatch.setattr(mppi_gym.evaluation, "run_episode", run_episode)
+    assert main([*SHORT, "--episodes", "3", "--json", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith(
+        f"error: cannot write '{path}': ") and "(after 2 of 3 episodes)" in err
+
+
 def test_an_option_checked_only_at_reset_fails_before_the_planner_is_built(capsys,
                                                                           monkeypatch):
     from mppi_gym.tasks.point_nav import PointNavTask
@@ -206,6 +239,24 @@ def test_a_missing_engine_package_is_a_user_error(capsys, no_warp, tmp_path):
     line = user_error(capsys, ["bench", "--engines", "warp", "--json", str(tmp_path / "b.json")])
     assert "engines ['warp'] are not installed here" in line
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("module", ["mppi_gym.engines.mjx", "mppi_gym.agents.brax_env"])
+def test_importing_mjx_without_warp_prints_nothing_on_stdout(module):
+    # mujoco.mjx print()s "Failed to import warp" where warp is missing; stdout is a command's
+    # result (eval --json), so that goes to stderr. A fresh interpreter: MJX prints only once.
+    import importlib.util
+    import subprocess
+
+    if module.endswith("brax_env") and importlib.util.find_spec("brax") is None:
+        pytest.skip("brax is not installed")
+    code = ("import sys; sys.modules['warp'] = None; sys.modules['mujoco_warp'] = None; "
+            f"import {module}")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout == ""
+    assert "Failed to import warp" in out.stderr  # said, on stderr
 
 
 def test_env_kwargs_reach_the_env(tmp_path):

@@ -122,7 +122,9 @@ def episode_record(label: str, result: Any, dt: float, video: Path | None,
                    out: Path, effort: Sequence[float] = ()) -> dict[str, Any]:
     """One episode of the report: ``EpisodeResult.summary()`` (seed, steps, is_success,
     return, the last step's numeric info, act_ms_median) with the agent's label, act-time
-    percentiles, the time to success, the mean control effort over the steps
+    percentiles over all its acts, its first act's time on its own (``first_act_ms``: the
+    first episode's holds the JIT compilation, which would otherwise pass for a p99), the
+    time to success, the mean control effort over the steps
     (:func:`~mppi_gym.bench.eval_trace.control_effort`; None without steps) and the video's
     path (relative to ``out``) or None."""
     times = 1e3 * np.asarray(result.act_times_s)
@@ -130,6 +132,7 @@ def episode_record(label: str, result: Any, dt: float, video: Path | None,
     tts = time_to_success(result, dt)
     return {"agent": label, **result.summary(), "act_ms_p50": float(p50),
             "act_ms_p95": float(p95), "act_ms_p99": float(p99),
+            "first_act_ms": float(times[0]) if times.size else None,
             "time_to_success": None if np.isnan(tts) else tts,
             "control_effort": float(np.mean(effort)) if len(effort) else None,
             "video": str(video.relative_to(out)) if video is not None else None}
@@ -271,21 +274,35 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from mppi_gym.bench.eval_trace import TraceRecorder
     from mppi_gym.bench.eval_video import Mp4Writer, release_renderer, render_frame
-    from mppi_gym.bench.report import IncrementalReport
+    from mppi_gym.bench.report import IncrementalReport, ReportWriteError
     from mppi_gym.evaluation import run_episodes, summarize
 
     env, agents = _setup(args)
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:  # the folder passed its check, the system refused now
+        for agent in agents:
+            agent.close()
+        env.close()
+        raise SystemExit(f"error: --out {out}: cannot make the folder: "
+                         f"{err.strerror or err}") from None
     fps = float(env.metadata.get("render_fps") or 30)
     dt = float(env.unwrapped.dt)
     quiet = args.json
     entries = [{"label": a.spec.label, "spec": a.spec.text, "kind": a.spec.kind,
                 "settings": a.settings, "summary": None} for a in agents]
-    report = IncrementalReport(out / REPORT, {
-        "complete": False, "stopped": None, "env_id": args.id, "env_kwargs": args.env_kwargs,
-        "seed": args.seed, "episodes_per_agent": args.episodes, "agents": entries,
-        "episodes": [], "files": []}, "mppi-gym " + shlex.join(args.argv))
+    try:
+        report = IncrementalReport(out / REPORT, {
+            "complete": False, "stopped": None, "env_id": args.id,
+            "env_kwargs": args.env_kwargs, "seed": args.seed,
+            "episodes_per_agent": args.episodes, "agents": entries, "episodes": [],
+            "files": []}, "mppi-gym " + shlex.join(args.argv))
+    except ReportWriteError as err:
+        for agent in agents:
+            agent.close()
+        env.close()
+        raise SystemExit(f"error: {err}") from None
     show = progress_enabled(sys.stderr, args.json)
     runs: list[AgentRun] = []
     recorder: TraceRecorder | None = None
@@ -318,6 +335,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
                 run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
                              recorder=recorder)
+    except ReportWriteError as err:  # the path passed its check, the system refused later
+        raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:
         report.doc["stopped"] = "KeyboardInterrupt"
         code = 130
