@@ -14,7 +14,15 @@ from typing import Any
 
 import mujoco
 
-from mppi_gym.engines.base import Engine, FieldEdits, SensorLayout, State, Trajectory
+from mppi_gym.engines.base import (
+    Engine,
+    FieldEdits,
+    SensorLayout,
+    State,
+    Trajectory,
+    apply_edits,
+    primitive_geom_edits,
+)
 
 ENGINES: dict[str, tuple[str, str]] = {
     "mujoco": ("mppi_gym.engines.mujoco", "MujocoEngine"),
@@ -94,7 +102,9 @@ __all__ = [
     "SensorLayout",
     "State",
     "Trajectory",
+    "apply_edits",
     "engine_class",
     "make_engine",
+    "primitive_geom_edits",
     "resolve_engine",
 ]

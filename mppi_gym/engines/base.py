@@ -14,7 +14,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import jax
@@ -291,22 +291,85 @@ _SAMEFRAME = {"geom_pos": "geom_sameframe", "geom_quat": "geom_sameframe",
 _GEOM_PLACEMENT = frozenset({"geom_pos", "geom_quat", "geom_size", "geom_rbound", "geom_aabb"})
 
 
-def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> None:
-    """Write ``edits`` into one MjModel in place, checking field names and shapes.
+# The broadphase bounds of a geom's shape, compiled from its size (``primitive_geom_edits``).
+_GEOM_BOUNDS = ("geom_rbound", "geom_aabb")
 
-    An edit that moves or resizes geoms also disables MuJoCo's midphase
-    (``mjDSBL_MIDPHASE``) in ``model``, whose bounding-volume trees still hold the compiled
-    placements and would hide the edited geoms' contacts.
+
+def apply_edits(model: mujoco.MjModel, edits: FieldEdits) -> Callable[[], None]:
+    """Write ``edits`` into one MjModel in place, checking field names; returns ``undo``, a
+    function that puts back every field (and flag) this call wrote.
+
+    This is how a task tries a layout safely: edit a copy (``model.__copy__()``) and look at
+    it, or edit the model itself and ``undo()`` (e.g. in :meth:`Task.sample_episode`; the
+    world hands that method its model without the previous episode's edits).
+
+    - An edit that moves or resizes geoms also disables MuJoCo's midphase
+      (``mjDSBL_MIDPHASE``) in ``model``, whose bounding-volume trees still hold the compiled
+      placements and would hide the edited geoms' contacts.
+    - An edit of ``geom_size`` without ``geom_rbound`` / ``geom_aabb`` also writes those from
+      the new sizes (as :func:`primitive_geom_edits` computes them): MuJoCo C's broadphase
+      reads them, so with the compiled bounds it would miss contacts of a grown geom that
+      MJX (which reads the size) finds. Planes keep theirs (unbounded); a mesh, height field
+      or SDF geom cannot be resized this way (its shape is not its size).
+
+    Raises:
+        ValueError: a field MjModel does not have, values of the wrong shape, or a geom_size
+            edit of a geom that is not a primitive (or has no name); ``model`` is then left
+            as it was.
     """
-    for field, (index, values) in edits.items():
+    for field in edits:
         if not hasattr(model, field):
             raise ValueError(f"MjModel has no field {field!r}; see mujoco.MjModel for the names")
-        index = np.asarray(index)
-        getattr(model, field)[index] = np.asarray(values)
-        if field in _SAMEFRAME:
-            getattr(model, _SAMEFRAME[field])[index] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
-        if field in _GEOM_PLACEMENT:
-            model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+    written = set(edits) | {_SAMEFRAME[f] for f in edits if f in _SAMEFRAME}
+    if "geom_size" in edits:
+        written |= set(_GEOM_BOUNDS)
+    saved = {field: getattr(model, field).copy() for field in written}
+    flags = int(model.opt.disableflags)
+
+    def undo() -> None:
+        for field, values in saved.items():
+            getattr(model, field)[:] = values
+        model.opt.disableflags = flags
+
+    try:
+        for field, (index, values) in edits.items():
+            index = np.asarray(index)
+            try:
+                getattr(model, field)[index] = np.asarray(values)
+            except (ValueError, IndexError) as err:
+                raise ValueError(f"edit of {field}: cannot write values of shape "
+                                 f"{np.shape(values)} at indices {index.tolist()}: {err}"
+                                 ) from None
+            if field in _SAMEFRAME:
+                getattr(model, _SAMEFRAME[field])[index] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+            if field in _GEOM_PLACEMENT:
+                model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+        if "geom_size" in edits:
+            _refresh_geom_bounds(model, edits["geom_size"][0],
+                                 [f for f in _GEOM_BOUNDS if f not in edits])
+    except Exception:
+        undo()
+        raise
+    return undo
+
+
+def _refresh_geom_bounds(model: mujoco.MjModel, index: Any, fields: Sequence[str]) -> None:
+    """Write ``fields`` (of geom_rbound, geom_aabb) of the geoms at ``index`` from their current
+    geom_size and geom_pos, by :func:`primitive_geom_edits`'s rules (planes are skipped)."""
+    if not fields:
+        return
+    ids = np.unique(np.arange(model.ngeom)[np.asarray(index)].ravel())
+    ids = ids[model.geom_type[ids] != mujoco.mjtGeom.mjGEOM_PLANE]
+    names = [model.geom(int(i)).name for i in ids]
+    unnamed = [int(i) for i, name in zip(ids, names, strict=True) if not name]
+    if unnamed:
+        raise ValueError(f"geom_size edit of unnamed geoms {unnamed}: name them, or pass their "
+                         "geom_rbound and geom_aabb in the same edits")
+    if not names:
+        return
+    bounds = primitive_geom_edits(model, names, model.geom_pos[ids], model.geom_size[ids])
+    for field in fields:
+        getattr(model, field)[ids] = bounds[field][1]
 
 
 def copies_with_solver_iterations(variants: Sequence[mujoco.MjModel], iterations: int | None,

@@ -4,7 +4,7 @@ success metrics); the base classes and shared helpers are public here.
 Nothing in this layer imports Gymnasium: :class:`mppi_gym.envs.TaskEnv` makes any task a world.
 """
 
-from mppi_gym.engines.base import FieldEdits, Trajectory, primitive_geom_edits
+from mppi_gym.engines.base import FieldEdits, Trajectory, apply_edits, primitive_geom_edits
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, ObsParts, Task, asset_path
 from mppi_gym.tasks.costs import contact_normal_force, wrap_angle
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
@@ -27,6 +27,7 @@ __all__ = [
     "ObstacleCourseMetrics",
     "Task",
     "Trajectory",
+    "apply_edits",
     "asset_path",
     "contact_normal_force",
     "primitive_geom_edits",
