@@ -18,7 +18,8 @@ class MPPIConfig:
     Attributes:
         num_samples: K rollouts per control step.
         horizon: T control steps per rollout.
-        sigma: noise standard deviation, one value or one per control dimension (control units).
+        sigma: noise standard deviation, one value or one per control dimension (control units),
+            each > 0 (a zero sigma never explores: that control would stay at zero forever).
         gamma: discount of the per-step cost over the horizon, in (0, 1].
         beta: initial inverse temperature (adapted each step from eta).
         eta_min, eta_max: bounds on eta, the sum of unnormalised weights (paper: 5 < eta < 10).
@@ -27,7 +28,7 @@ class MPPIConfig:
         num_variants: V randomized model variants (V <= K); rollout k uses variant k mod V.
         mean_sample: keep one sample with zero noise (the warm start itself).
         brake_sample: keep one all-zero control sequence (stop / zero torque).
-        seed: seeds the noise and the variants.
+        seed: seeds the noise and the variants; a non-negative int (NumPy's seed range).
         state_bound: a rollout whose |qpos| or |qvel| exceeds this anywhere (or is NaN) has
             diverged and gets weight zero; default MuJoCo's mjMAXVAL, beyond which MuJoCo C
             itself resets an unstable simulation.
@@ -54,8 +55,11 @@ class MPPIConfig:
         if self.horizon < 1:
             raise ValueError(f"horizon (T) must be >= 1, got {self.horizon}")
         sigma = np.atleast_1d(np.asarray(self.sigma, dtype=float))
-        if sigma.size == 0 or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
-            raise ValueError(f"sigma must be finite and >= 0, got {self.sigma}")
+        # sigma = 0 makes every sample equal to the warm start, which starts at zero: the
+        # planner would return zero forever without a word.
+        if sigma.size == 0 or not np.all(np.isfinite(sigma)) or np.any(sigma <= 0):
+            raise ValueError(f"sigma must be finite and > 0 (one value or one per control), "
+                             f"got {self.sigma}")
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError(f"gamma must lie in (0, 1], got {self.gamma}")
         if not (np.isfinite(self.beta) and self.beta > 0):
@@ -73,6 +77,9 @@ class MPPIConfig:
         if not 1 <= self.num_variants <= self.num_samples:
             raise ValueError(f"num_variants must lie in [1, num_samples={self.num_samples}], "
                              f"got {self.num_variants}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be a non-negative int (NumPy's seed range), got "
+                             f"{self.seed}")
         if not (np.isfinite(self.state_bound) and self.state_bound > 0):
             raise ValueError(f"state_bound must be finite and > 0, got {self.state_bound}")
         special = int(self.mean_sample) + int(self.brake_sample)
