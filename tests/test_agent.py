@@ -228,8 +228,11 @@ def test_bad_observations_are_rejected(agent):
     [
         ({"num_samples": 0}, r"num_samples \(K\) must be >= 1"),
         ({"horizon": 0}, r"horizon \(T\) must be >= 1"),
-        ({"sigma": -0.1}, "sigma must be finite and >= 0"),
-        ({"sigma": (0.1, -1.0)}, "sigma must be finite and >= 0"),
+        ({"sigma": -0.1}, "sigma must be finite and > 0"),
+        ({"sigma": (0.1, -1.0)}, "sigma must be finite and > 0"),
+        ({"sigma": 0.0}, r"sigma must be finite and > 0 .*got 0\.0"),  # would plan zero forever
+        ({"sigma": (0.1, 0.0)}, r"sigma must be finite and > 0 .*got \(0\.1, 0\.0\)"),
+        ({"seed": -1}, "seed must be a non-negative int .*got -1"),
         ({"eta_min": 10.0, "eta_max": 5.0}, "eta_min < eta_max"),
         ({"gamma": 0.0}, r"gamma must lie in \(0, 1\]"),
         ({"beta": -1.0}, "beta must be > 0"),
@@ -378,3 +381,108 @@ def test_the_settings_named_in_issue_11_fail_where_they_are_given():
         MujocoSettings(nthread=0)
     with pytest.raises(TypeError, match="config must be an MPPIConfig, got dict"):
         MPPIAgent(PusherReach(), config={"num_samples": 8}, engine="mujoco")
+
+
+# --- issue 31: wrong task code and wrong use, each refused by name ------------------------------
+
+BAD_COSTS = [
+    (lambda traj: jnp.sum(traj.qpos, axis=(1, 2)), ValueError,
+     r"term 'x' has shape \(16,\), expected \(K, T\) = \(16, 8\)"),
+    (lambda traj: traj.qpos[..., :1], ValueError,
+     r"term 'x' has shape \(16, 8, 1\), expected \(K, T\) = \(16, 8\)"),
+    (lambda traj: 1.0, ValueError, r"term 'x' has shape \(\), expected \(K, T\)"),
+    (lambda traj: np.asarray(traj.qpos)[..., 0], TypeError,
+     r"Bad.cost_terms must be pure jax.numpy"),
+    (lambda traj: traj.qpos[..., 0] if float(traj.qpos[0, 0, 0]) > 0 else traj.qpos[..., 1],
+     TypeError, r"must be pure jax.numpy"),
+    (lambda traj: jnp.zeros((16, 8), complex), TypeError, r"term 'x' has dtype complex64"),
+]
+
+
+@pytest.mark.parametrize(("term", "error", "message"), BAD_COSTS)
+def test_cost_terms_of_the_wrong_shape_or_numpy_fail_when_the_agent_is_built(term, error,
+                                                                              message):
+    class Bad(PusherReach):
+        def cost_terms(self, traj, controls, goal):
+            return {"x": term(traj)}
+
+    with pytest.raises(error, match=message):
+        MPPIAgent(Bad(), engine="mujoco")
+
+
+@pytest.mark.parametrize(("returned", "error", "message"), [
+    ({}, ValueError, r"returned no terms; it must return a mapping of names to \(K, T\)"),
+    (1.0, TypeError, r"must return a mapping of names to .* got one array of shape \(\)"),
+    ({"x": None}, TypeError, r"term 'x' is a NoneType, not an array"),
+])
+def test_cost_terms_that_are_not_a_mapping_of_arrays_are_named(returned, error, message):
+    class Bad(PusherReach):
+        def cost_terms(self, traj, controls, goal):
+            return returned
+
+    with pytest.raises(error, match=message):
+        MPPIAgent(Bad(), engine="mujoco")
+    with pytest.raises(error, match=message):
+        mppi_gym.envs.TaskEnv(Bad())  # the world checks them too, for K = T = 1
+
+
+def test_a_cost_error_says_which_cost_and_sizes_raised_it():
+    class Typo(PusherReach):
+        def cost_terms(self, traj, controls, goal):
+            return {"x": traj.sensor("tip_poz")[..., 0]}
+
+    with pytest.raises(KeyError, match="no sensor named 'tip_poz'") as info:
+        MPPIAgent(Typo(), engine="mujoco")
+    assert "raised by Typo.cost_terms on a trajectory of K=16 rollouts of T=8 steps" in \
+        "".join(info.value.__notes__)
+
+
+def test_substeps_and_a_model_without_actuators_are_refused_by_the_task():
+    for substeps in (0, -1, 1.5, True):
+        class Sub(PusherReach):
+            pass
+
+        Sub.substeps = substeps  # type: ignore[assignment]
+        with pytest.raises(ValueError, match=rf"Sub.substeps must be a positive int .*got "
+                                             rf"{substeps!r}"):
+            Sub()
+
+    class Passive(PusherReach):
+        def spec(self):
+            spec = mujoco.MjSpec.from_string(PUSHER_XML)
+            for actuator in list(spec.actuators):
+                spec.delete(actuator)
+            return spec
+
+    with pytest.raises(ValueError, match=r"task Passive has no actuators \(nu = 0\): there is "
+                                         "nothing to plan"):
+        Passive()
+
+
+def test_a_closed_agent_refuses_to_plan():
+    a = MPPIAgent(PusherReach(), engine="mujoco")
+    obs = obs_for(a.task)
+    a.act(obs)
+    a.close()
+    a.close()  # twice is harmless
+    for call in (lambda: a.act(obs), lambda: a.predict(obs), lambda: a.predict(obs[None])):
+        with pytest.raises(RuntimeError, match="this MPPIAgent is closed"):
+            call()
+
+
+def test_observation_batches_ints_and_seeds_of_the_wrong_kind(agent):
+    with pytest.raises(ValueError, match=r"observation batch \(0, 19\) is empty: predict needs "
+                                         "at least one row"):
+        agent.predict(np.zeros((0, agent.task.obs_dim)))
+    # Integers are numbers: the same action as the same values as floats.
+    obs = obs_for(agent.task, goal=(1.0, -1.0))
+    obs[:2] = (1.0, -2.0)
+    floats = agent.act(obs)
+    agent.reset()
+    np.testing.assert_array_equal(agent.act(obs.astype(np.int64)), floats)
+    agent.reset()
+    np.testing.assert_array_equal(agent.act([int(v) for v in obs]), floats)
+    with pytest.raises(TypeError, match="observation must be an array of numbers"):
+        agent.act([10**400] * agent.task.obs_dim)  # too large for a float
+    with pytest.raises(ValueError, match=r"seed must be a non-negative int .* got -1"):
+        agent.reset(seed=-1)

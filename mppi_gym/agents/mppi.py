@@ -154,6 +154,8 @@ class MPPIAgent:
         self.task = task
         self.config = config if config is not None else task.mppi
         cfg = self.config
+        # Before the engine is built: a cost of the wrong shape fails here, by name.
+        task.check_cost_terms(cfg.num_samples, cfg.horizon)
         self.engine_name = resolve_engine(engine)
         engine_cls = engine_class(self.engine_name)
         if settings is None:
@@ -186,6 +188,7 @@ class MPPIAgent:
         # The goal on the device, uploaded again only when the observation's goal changes.
         self._goal: tuple[np.ndarray, jax.Array] | None = None
         self.last: PlanDiagnostics | None = None
+        self._closed = False
 
     # ------------------------------------------------------------------ setup
 
@@ -207,6 +210,10 @@ class MPPIAgent:
         """Forget the warm start and beta (every batch slot); with a seed, redraw the noise."""
         self._plans.clear()
         if seed is not None:
+            if (not isinstance(seed, int | np.integer) or isinstance(seed, bool | np.bool_)
+                    or seed < 0):
+                raise ValueError(f"seed must be a non-negative int (NumPy's seed range) or "
+                                 f"None, got {seed!r}")
             self._noise = self._draw_noise(seed)
 
     # ------------------------------------------------------------------ planning
@@ -259,6 +266,11 @@ class MPPIAgent:
             raise ValueError(f"observation holds NaN or inf at indices {bad}: the state estimate "
                              "is broken; reset the environment or fix the sensor pipeline")
         return obs
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this MPPIAgent is closed (close() released its engine): "
+                               "build a new agent to plan again")
 
     def _plan(self, obs: Any, slot: int) -> np.ndarray:
         start = time.perf_counter()
@@ -315,6 +327,7 @@ class MPPIAgent:
 
     def act(self, obs: Any) -> np.ndarray:
         """(nu,) action for one observation (obs_dim,)."""
+        self._check_open()
         return self._plan(obs, slot=0)
 
     def predict(
@@ -329,6 +342,7 @@ class MPPIAgent:
         Each row of a batch keeps its own warm start; ``episode_start[i]`` resets row i's.
         MPPI is deterministic given its seed, so ``deterministic`` changes nothing.
         """
+        self._check_open()
         obs = _as_observation(observation)
         if obs.ndim == 1:
             if episode_start is not None and np.size(episode_start) != 1:
@@ -339,6 +353,9 @@ class MPPIAgent:
             return self.act(obs), None
         if obs.ndim != 2:
             raise ValueError(f"observation must be (obs_dim,) or (n, obs_dim), got {obs.shape}")
+        if len(obs) == 0:
+            raise ValueError(f"observation batch {obs.shape} is empty: predict needs at least "
+                             "one row (n >= 1)")
         starts = (np.zeros(len(obs), bool) if episode_start is None
                   else np.asarray(episode_start, dtype=bool))
         if starts.shape != (len(obs),):
@@ -352,7 +369,11 @@ class MPPIAgent:
         return np.stack(actions), None
 
     def close(self) -> None:
-        self.engine.close()
+        """Release the engine; ``act`` and ``predict`` raise afterwards. Closing twice is
+        harmless."""
+        if not self._closed:
+            self._closed = True
+            self.engine.close()
 
 
 def _as_observation(obs: Any) -> np.ndarray:
@@ -360,8 +381,9 @@ def _as_observation(obs: Any) -> np.ndarray:
     if isinstance(obs, np.ndarray) and np.iscomplexobj(obs):
         raise TypeError(f"observation must hold real numbers, got dtype {obs.dtype}")
     try:
+        # Integers are numbers: an int observation plans exactly as the same floats.
         return np.asarray(obs, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise TypeError(f"observation must be an array of numbers (the env's observation), "
                         f"got {type(obs).__name__}: {err}") from None
 

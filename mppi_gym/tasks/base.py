@@ -13,6 +13,10 @@ The observation is what a real robot would measure::
 
 ``scene`` carries task parameters that are not MuJoCo state (an obstacle layout drawn per
 episode); the planner writes them into its model copies through :meth:`Task.scene_edits`.
+To try a layout (e.g. in :meth:`Task.sample_episode`: does an obstacle touch the robot?), write
+the edits into a copy with :func:`~mppi_gym.engines.apply_edits` (``copy = model.__copy__()``;
+``apply_edits(copy, self.scene_edits(copy, scene))``), or into the model itself and call the
+``undo`` it returns.
 """
 
 from __future__ import annotations
@@ -151,16 +155,26 @@ class Task(abc.ABC):
         self.randomization = (randomization if randomization is not None
                               else self.default_randomization)
         self.planner = planner if planner is not None else self.default_planner
+        substeps = self.substeps
+        # Checked here, before anything divides by it (the world's frame_skip, control_dt).
+        if (not isinstance(substeps, int | np.integer) or isinstance(substeps, bool | np.bool_)
+                or substeps < 1):
+            raise ValueError(f"{name}.substeps must be a positive int (physics steps per "
+                             f"control step), got {substeps!r}")
+        file = getattr(self, "model_file", None)
+        source = (f" ({file if os.path.isabs(file) else asset_path(file)})"
+                  if isinstance(file, str) and file and type(self).spec is Task.spec else "")
         try:
             model = self.spec().compile()
         except ValueError as err:
-            file = getattr(self, "model_file", None)
-            source = (f" ({file if os.path.isabs(file) else asset_path(file)})"
-                      if file and type(self).spec is Task.spec else "")
             raise ValueError(f"the model of task {name}{source} does not compile: {err}"
                              ) from err
+        if model.nu == 0:
+            raise ValueError(f"the model of task {name}{source} has no actuators (nu = 0): "
+                             "there is nothing to plan; add an <actuator> for each control")
         self.nq, self.nv, self.nu = model.nq, model.nv, model.nu
         self.layout = SensorLayout.from_model(model)
+        self.nsensordata = model.nsensordata
         self.control_dt = float(model.opt.timestep) * self.substeps
         limited = model.actuator_ctrllimited.astype(bool)
         # (nu,) each control's range; -inf / inf where the actuator is not limited
@@ -221,7 +235,9 @@ class Task(abc.ABC):
 
     def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
         """Model-field edits that put ``scene`` (scene_dim,) into a model copy (world and
-        planner alike); e.g. :func:`~mppi_gym.engines.base.primitive_geom_edits`."""
+        planner alike); e.g. :func:`~mppi_gym.engines.primitive_geom_edits`. They are written
+        by :func:`~mppi_gym.engines.apply_edits`, which a task can call itself to try a
+        layout on a copy of ``model``."""
         return {}
 
     def brake_action(self) -> np.ndarray:
@@ -266,9 +282,70 @@ class Task(abc.ABC):
         """Each cost term (K, T) of the trajectories (K, T, ...) under ``controls`` (K, T, nu),
         for ``goal`` (goal_dim,); pure ``jax.numpy``, read from ``traj.sensor(name)``."""
 
+    def check_cost_terms(self, num_samples: int, horizon: int) -> None:
+        """Refuse :meth:`cost_terms` that do not return a non-empty mapping of names to (K, T)
+        real arrays for K = ``num_samples``, T = ``horizon``, or that are not pure
+        ``jax.numpy``; the message names the term and the shape got and expected.
+
+        Nothing runs: the cost is traced with abstract arrays (``jax.eval_shape``), so this is
+        cheap enough for every agent and world to call once when it is built. Without it, a
+        (K,) term would be discounted over the samples (every rollout the same cost) and the
+        other mistakes would surface as IndexError or a broadcasting error deep in the update.
+
+        Raises:
+            TypeError: not a mapping, a term that is not an array of real numbers, or NumPy
+                (or Python control flow on values) inside ``cost_terms``.
+            ValueError: an empty mapping, or a term of another shape than (K, T).
+        """
+        name = type(self).__name__
+        k, t = int(num_samples), int(horizon)
+        real = jax.dtypes.canonicalize_dtype(np.float64)  # float32 unless JAX's x64 is on
+        traj = Trajectory(
+            qpos=jax.ShapeDtypeStruct((k, t, self.nq), real),
+            qvel=jax.ShapeDtypeStruct((k, t, self.nv), real),
+            sensordata=jax.ShapeDtypeStruct((k, t, self.nsensordata), real),
+            layout=self.layout,
+        )
+        controls = jax.ShapeDtypeStruct((k, t, self.nu), real)
+        goal = jax.ShapeDtypeStruct((self.goal_dim,), real)
+        try:
+            terms = jax.eval_shape(self.cost_terms, traj, controls, goal)
+        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
+                jax.errors.TracerIntegerConversionError) as err:
+            raise TypeError(
+                f"{name}.cost_terms must be pure jax.numpy: it runs traced inside jax.jit, "
+                "where NumPy calls (np.asarray, np.linalg, ...) and Python if/float() on the "
+                f"trajectory fail; use jnp and jnp.where instead. JAX said: {err}") from err
+        except Exception as err:
+            err.add_note(f"(raised by {name}.cost_terms on a trajectory of K={k} rollouts of "
+                         f"T={t} steps)")
+            raise
+        expected = f"a mapping of names to (K, T) = {(k, t)} arrays"
+        if not isinstance(terms, Mapping):
+            got = (f"one array of shape {terms.shape}" if isinstance(terms, jax.ShapeDtypeStruct)
+                   else type(terms).__name__)
+            raise TypeError(f"{name}.cost_terms must return {expected}, got {got}")
+        if not terms:
+            raise ValueError(f"{name}.cost_terms returned no terms; it must return {expected}")
+        for term, value in terms.items():
+            if not isinstance(value, jax.ShapeDtypeStruct):
+                raise TypeError(f"{name}.cost_terms term {term!r} is a "
+                                f"{type(value).__name__}, not an array; it must return "
+                                f"{expected}")
+            if value.shape != (k, t):
+                raise ValueError(f"{name}.cost_terms term {term!r} has shape {value.shape}, "
+                                 f"expected (K, T) = {(k, t)}: one cost per rollout and step")
+            if not (np.issubdtype(value.dtype, np.floating)
+                    or np.issubdtype(value.dtype, np.integer) or value.dtype == np.bool_):
+                raise TypeError(f"{name}.cost_terms term {term!r} has dtype {value.dtype}; "
+                                "costs are real numbers")
+
     def total_cost(self, traj: Trajectory, controls: jax.Array, goal: jax.Array) -> jax.Array:
         """(K, T) sum of :meth:`cost_terms`."""
         terms = list(self.cost_terms(traj, controls, goal).values())
+        if not terms:
+            raise ValueError(f"{type(self).__name__}.cost_terms returned no terms; it must "
+                             "return a mapping of names to (K, T) arrays")
         total = terms[0]
         for term in terms[1:]:
             total = total + term
@@ -280,7 +357,11 @@ class Task(abc.ABC):
         """The start state, goal and scene of one episode, drawn from ``rng`` alone.
 
         ``model`` is the world's (possibly randomized) model, e.g. for joint addresses or a
-        reachability check.
+        reachability check. It holds no scene edits: the world puts back what the previous
+        episode's :meth:`scene_edits` wrote before it calls this (and applies this episode's
+        after). To check a layout, edit a copy (see :func:`~mppi_gym.engines.apply_edits`).
+        The world checks the returned Episode: qpos (nq,), qvel (nv,), goal (goal_dim,) and
+        scene (scene_dim,), all finite.
         """
         raise NotImplementedError(
             f"{type(self).__name__} defines no sample_episode(model, rng): a planner needs only "
