@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
+import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
+from conftest import PUSHER_XML
 from gymnasium.utils.env_checker import check_env
 
 import mppi_gym
 from mppi_gym.agents import MPPIAgent
-from mppi_gym.envs import TASKS
+from mppi_gym.envs import TASKS, TaskEnv
 from mppi_gym.evaluation import run_episode
+from mppi_gym.tasks import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.point_nav import NUM_OBSTACLES, ROBOT_RADIUS
 
 IDS = [s.id for s in TASKS]
@@ -135,3 +141,82 @@ def test_bad_task_options_are_named_with_the_valid_ones():
         gym.make("mppi_gym/PointNav-v0", height=2.5)
     with pytest.raises(ValueError, match="render_mode must be None or one of"):
         gym.make("mppi_gym/PointNav-v0", render_mode="rgb")
+
+
+# --- issue 31: the world checks the episodes a task draws, and draws them on a clean model -----
+
+class NoMetrics(EpisodeMetrics):
+    def step(self, model, data, time):
+        return {"is_success": False}
+
+
+class PusherWorld(Task):
+    """The conftest pusher as a world whose scene shifts the box geom along x; ``corrupt``
+    spoils one field of the Episode it draws. It records the box geom's offset in the model
+    each ``sample_episode`` is handed."""
+
+    goal_dim = 2
+    scene_dim = 1
+    corrupt: dict = {}  # noqa: RUF012 - a test's knob, read only
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.seen: list[np.ndarray] = []
+
+    def spec(self):
+        return mujoco.MjSpec.from_string(PUSHER_XML)
+
+    def cost_terms(self, traj, controls, goal):
+        return {"goal": jnp.linalg.norm(traj.sensor("tip_pos")[..., :2] - goal, axis=-1)}
+
+    def scene_edits(self, model, scene):
+        return {"geom_pos": ([model.geom("box").id], [[scene[0], 0.0, 0.0]])}
+
+    def sample_episode(self, model, rng):
+        self.seen.append(model.geom_pos[model.geom("box").id].copy())
+        episode = Episode(np.zeros(self.nq), np.zeros(self.nv), np.zeros(2),
+                          np.array([rng.uniform(0.2, 0.5)]))
+        return dataclasses.replace(episode, **self.corrupt) if self.corrupt else episode
+
+    def episode_metrics(self, model, data, episode):
+        return NoMetrics()
+
+
+def test_sample_episode_gets_the_model_without_the_last_episodes_edits():
+    env = TaskEnv(PusherWorld())
+    box = env.model.geom("box").id
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        assert env.model.geom_pos[box][0] == pytest.approx(obs[-1])  # this episode's scene
+    np.testing.assert_array_equal(env.task.seen, np.zeros((3, 3)))  # as compiled, each time
+    env.close()
+
+
+@pytest.mark.parametrize(("corrupt", "error", "message"), [
+    ({"goal": np.zeros(3)}, ValueError, r"with goal of shape \(3,\), expected \(2,\)"),
+    ({"qpos": np.zeros(2)}, ValueError, r"with qpos of shape \(2,\), expected \(9,\)"),
+    ({"qvel": np.zeros((8, 1))}, ValueError, r"with qvel of shape \(8, 1\), expected \(8,\)"),
+    ({"scene": np.zeros(0)}, ValueError, r"with scene of shape \(0,\), expected \(1,\)"),
+    ({"qvel": np.full(8, np.nan)}, ValueError, r"whose qvel holds NaN or inf"),
+    ({"goal": ["a", "b"]}, TypeError, r"whose goal is not numbers"),
+])
+def test_the_world_refuses_a_wrong_episode_by_field(corrupt, error, message):
+    class Wrong(PusherWorld):
+        pass
+
+    Wrong.corrupt = corrupt
+    env = TaskEnv(Wrong())
+    with pytest.raises(error, match=r"Wrong\.sample_episode returned an Episode " + message):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_the_world_refuses_a_sample_episode_that_returns_no_episode():
+    class Tuple(PusherWorld):
+        def sample_episode(self, model, rng):
+            return (np.zeros(self.nq), np.zeros(self.nv), np.zeros(2), np.zeros(1))
+
+    env = TaskEnv(Tuple())
+    with pytest.raises(TypeError, match=r"Tuple\.sample_episode must return an Episode, got tuple"):
+        env.reset(seed=0)
+    env.close()

@@ -9,6 +9,7 @@ and scene (:meth:`Task.sample_episode`) and keeps the record of success and metr
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from mppi_gym.engines.base import Trajectory, apply_edits
 from mppi_gym.envs.registry import build_task
 from mppi_gym.randomization import randomize_spec
-from mppi_gym.tasks.base import EpisodeMetrics, Task, asset_path
+from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 
 __all__ = ["TaskEnv"]
 
@@ -106,7 +107,11 @@ class TaskEnv(MujocoEnv):
         self._episode: Any = None
         self._metrics: EpisodeMetrics | None = None
         self._steps = 0
+        # The world evaluates one state at a time: K = T = 1.
+        self.task.check_cost_terms(1, 1)
         self._cost_terms = jax.jit(self.task.cost_terms)
+        # Puts back the fields the running episode's scene edits wrote into self.model.
+        self._undo_scene: tuple[mujoco.MjModel, Callable[[], None]] | None = None
         obs_space = spaces.Box(-np.inf, np.inf, shape=(self.task.obs_dim,), dtype=np.float64)
         # MujocoEnv insists on an existing model path, but _initialize_simulation below builds
         # the model from the task's spec (which need not come from one file).
@@ -154,8 +159,14 @@ class TaskEnv(MujocoEnv):
         return obs, self._get_reset_info()
 
     def reset_model(self) -> np.ndarray:
-        episode = self.task.sample_episode(self.model, self.np_random)
-        apply_edits(self.model, self.task.scene_edits(self.model, episode.scene))
+        # sample_episode gets the world's model as compiled (randomized), not as the last
+        # episode's scene left it: a layout check must not see the old obstacles.
+        if self._undo_scene is not None and self._undo_scene[0] is self.model:
+            self._undo_scene[1]()
+        self._undo_scene = None
+        episode = self._check_episode(self.task.sample_episode(self.model, self.np_random))
+        undo = apply_edits(self.model, self.task.scene_edits(self.model, episode.scene))
+        self._undo_scene = (self.model, undo)
         self.task.show_goal(self.model, self.data, episode.goal)
         self.set_state(episode.qpos, episode.qvel)
         self._episode = episode
@@ -163,6 +174,31 @@ class TaskEnv(MujocoEnv):
         self._metrics = self.task.episode_metrics(self.model, self.data, episode)
         self._start_shaping()
         return self._get_obs()
+
+    def _check_episode(self, episode: Any) -> Episode:
+        """``episode`` as the world can use it, else a ValueError naming the task, the field
+        and the shape got and expected (a goal of the wrong length would otherwise give
+        observations of the wrong size, a wrong qpos a bare AssertionError)."""
+        task = self.task
+        name = type(task).__name__
+        if not isinstance(episode, Episode):
+            raise TypeError(f"{name}.sample_episode must return an Episode, got "
+                            f"{type(episode).__name__}")
+        for field, size in (("qpos", task.nq), ("qvel", task.nv), ("goal", task.goal_dim),
+                            ("scene", task.scene_dim)):
+            value = getattr(episode, field)
+            try:
+                array = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError, OverflowError):
+                raise TypeError(f"{name}.sample_episode returned an Episode whose {field} is "
+                                f"not numbers: {value!r}") from None
+            if array.shape != (size,):
+                raise ValueError(f"{name}.sample_episode returned an Episode with {field} of "
+                                 f"shape {array.shape}, expected ({size},)")
+            if not np.all(np.isfinite(array)):
+                raise ValueError(f"{name}.sample_episode returned an Episode whose {field} "
+                                 f"holds NaN or inf: {array}")
+        return episode
 
     def _start_shaping(self) -> None:
         """A fresh shaped reward for the current episode and state (reward="shaped")."""
