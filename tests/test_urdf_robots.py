@@ -384,3 +384,23 @@ def _write_tetrahedron_stl(path: Path, size: float) -> None:
         table[i]["normal"] = np.cross(v[b] - v[a], v[c] - v[a])
         table[i]["vertices"] = v[[a, b, c]]
     path.write_bytes(b"\0" * 80 + np.uint32(len(faces)).tobytes() + table.tobytes())
+
+
+def test_a_link_with_collision_but_no_inertial_is_refused_by_name(tmp_path):
+    """MuJoCo's importer gave such a link the mass of its collision box at 1000 kg/m^3 (3 kg
+    for 0.1 x 0.1 x 0.3 m) without a word (issue 31)."""
+    box = '<collision><geometry><box size="0.1 0.1 0.3"/></geometry></collision>'
+    body = arm(extra=f'<link name="tip">{box}</link><joint name="k" type="fixed"><parent '
+                     'link="tool"/><child link="tip"/></joint>')
+    with pytest.raises(ValueError, match=r"links \['tip'\] have <collision> geometry but no "
+                                         r"<inertial>.*Give each an <inertial>"):
+        load_urdf(write(tmp_path, body), ee_link="tool")
+    # Asked for on purpose, MuJoCo's rule applies: the box's volume at water's density.
+    chosen = body + '<mujoco><compiler inertiafromgeom="auto"/></mujoco>'
+    model = load_urdf(write(tmp_path, chosen), ee_link="tool").compile()
+    assert model.body("tip").mass[0] == pytest.approx(3.0)
+    assert model.body("tool").mass[0] == pytest.approx(1.0)  # its own <inertial> is kept
+    # A link with neither collision nor inertial (a tool frame) stays massless and loads.
+    frame = arm(extra='<link name="tcp"/><joint name="k" type="fixed"><parent link="tool"/>'
+                      '<child link="tcp"/></joint>')
+    assert load_urdf(write(tmp_path, frame), ee_link="tcp").compile().body("tcp").mass[0] == 0

@@ -50,6 +50,12 @@ def load_urdf(
     convex hull, as it would for any mesh. MuJoCo's URDF importer then builds the model, with
     static links kept as bodies so that any link can carry ``ee``:
 
+    - a link's mass and inertia are its ``<inertial>``; a link with ``<collision>`` geometry
+      must have one (MuJoCo would otherwise make up a mass from that geometry), unless the
+      URDF's ``<mujoco><compiler inertiafromgeom="auto"/></mujoco>`` asks for exactly that
+      (for the links without an ``<inertial>`` only). A
+      link with neither (a tool frame) is massless.
+
     - ``<limit lower upper>`` is the joint range; a continuous joint has none (URDF ignores its
       lower and upper, and so does this loader), nor does a joint with lower = upper (a warning
       says so). ``<limit effort>`` is the joint's actuator force range.
@@ -95,7 +101,8 @@ def load_urdf(
             resolve (the message names it and the ``package_dirs`` entry to pass).
         ValueError: malformed XML or not a URDF; no links, or links that are not one tree; a
             floating or planar joint, a revolute or prismatic joint without ``<limit>``, a
-            limit that is not a number; an invalid inertia (without ``fix_inertia``); a mesh
+            limit that is not a number; a link with ``<collision>`` but no ``<inertial>``; an
+            invalid inertia (without ``fix_inertia``); a mesh
             MuJoCo cannot read (it says to convert it to STL or OBJ); MuJoCo cannot compile it
             (its message and the file); ``ee_link``, a ``kv`` or an ``armature`` key naming no
             such link or joint.

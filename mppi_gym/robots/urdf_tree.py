@@ -56,8 +56,9 @@ def read_urdf(urdf: Path, package_dirs: PackageDirs | None, fix_inertia: bool) -
     Raises:
         FileNotFoundError: the file, a mesh or a ``package://`` package does not exist.
         ValueError: malformed XML, not a ``<robot>``, no links, links that are not one tree,
-            a floating or planar joint, a bad ``<limit>`` or ``<mimic>``, an inertia MuJoCo
-            rejects (unless ``fix_inertia``).
+            a floating or planar joint, a bad ``<limit>`` or ``<mimic>``, a link with
+            ``<collision>`` but no ``<inertial>`` (unless the URDF's ``<mujoco><compiler>``
+            sets ``inertiafromgeom``), an inertia MuJoCo rejects (unless ``fix_inertia``).
     """
     where = repr(str(urdf))
     if not urdf.is_file():
@@ -95,9 +96,12 @@ def read_urdf(urdf: Path, package_dirs: PackageDirs | None, fix_inertia: bool) -
     meshes: dict[str, list[tuple[Path, tuple[float, ...]]]] = {}
     packages: dict[str, Path] = {}
     bad_inertia: list[str] = []
+    no_inertial: list[str] = []
     for link in robot.findall("link"):
         out = ET.SubElement(clean, "link", {"name": link.get("name", "")})
         inertial = link.find("inertial")
+        if inertial is None and link.find("collision") is not None:
+            no_inertial.append(link.get("name", ""))
         if inertial is not None:
             out.append(inertial)
             if (problem := _inertia_problem(inertial, fix_inertia)) is not None:
@@ -130,6 +134,19 @@ def read_urdf(urdf: Path, package_dirs: PackageDirs | None, fix_inertia: bool) -
         clean.append(joint)
     if (extension := robot.find("mujoco")) is not None:
         clean.append(extension)
+    extension = robot.find("mujoco/compiler")
+    chosen = extension is not None and extension.get("inertiafromgeom") is not None
+    if no_inertial and not chosen:
+        # MuJoCo's importer would give such a link the mass of its collision geometry at
+        # 1000 kg/m^3 (3 kg for a 0.1 x 0.1 x 0.3 m box) without a word; URDF says the link
+        # is massless. Neither is what the file's author measured, so ask.
+        raise ValueError(
+            f"URDF {where}: links {no_inertial} have <collision> geometry but no <inertial>; "
+            "MuJoCo would make up their mass from that geometry (water's density: 3 kg for a "
+            "0.1 x 0.1 x 0.3 m box). Give each an <inertial> with its mass and inertia, or "
+            'add <mujoco><compiler inertiafromgeom="auto"/></mujoco> to the URDF to take the '
+            "mass from the geometry on purpose."
+        )
     if bad_inertia and not fix_inertia:
         raise ValueError(
             f"URDF {where}: MuJoCo rejects these inertias (each principal moment must be "
