@@ -1,5 +1,6 @@
-"""The README's "Writing a task" example runs as written: a task outside the package, public
-names only, registered with Gymnasium, solved by MPPI."""
+"""The docs say what the code does: the README's "Writing a task" example runs as written (a
+task outside the package, public names only, registered with Gymnasium, solved by MPPI), and
+each task module's observation sizes are its task's."""
 
 from __future__ import annotations
 
@@ -7,6 +8,11 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
+
+import mppi_gym
+from mppi_gym.envs import TASKS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 MARKER = "<!-- the Writing-a-task example: tests/test_readme.py executes this block -->"
@@ -35,3 +41,20 @@ def test_the_example_registers_a_task_and_mppi_solves_it(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [line for line in out.stdout.splitlines() if line.startswith("seed ")]
     assert len(lines) == 3 and all("success True" in line for line in lines), out.stdout
+
+
+@pytest.mark.parametrize("env_id", [s.id for s in TASKS])
+def test_each_task_module_states_its_observation_sizes(env_id):
+    """``Observation (N,): qpos (nq...), qvel (nv...), goal (goal_dim...)[, scene
+    (scene_dim...)]`` in the task module's docstring, every number the task's own."""
+    task = mppi_gym.make_task(env_id)
+    doc = " ".join((sys.modules[type(task).__module__].__doc__ or "").split())
+    match = re.search(r"Observation \((\d+),\)", doc)
+    assert match, f"{type(task).__module__}'s docstring states no 'Observation (N,)'"
+    line = doc[match.start():]
+    stated = {part: int(n) for part, n in re.findall(r"\b(qpos|qvel|goal|scene) \((\d+)\b",
+                                                     line[:line.find(".", 20)])}
+    actual = {"qpos": task.nq, "qvel": task.nv, "goal": task.goal_dim}
+    if task.scene_dim:
+        actual["scene"] = task.scene_dim
+    assert (int(match.group(1)), stated) == (task.obs_dim, actual)

@@ -21,7 +21,8 @@ did not change that (seeds 100 and 101, both still stalled); with them and T 24 
 succeeded and 100 stalled; with T 36 all ten tuning episodes tried succeed (start B seeds
 100-105 in 4.6-10.4 s, start A seeds 100-103 in 3.2-3.9 s; benchmarks/NOTES.md).
 
-Observation (35,): qpos (box 7 + chassis free joint 7 + wheels 2), qvel (6 + 6 + 2), goal (3).
+Observation (33,): qpos (16: box 7 + chassis free joint 7 + wheels 2), qvel (14: 6 + 6 + 2),
+goal (3).
 """
 
 from __future__ import annotations

@@ -60,7 +60,7 @@ Planner defaults are for K = 1024 on a GPU (the paper: K = 750 at 25 Hz); on a C
 samples (``--samples``). The weights were tuned on the CPU with K = 128 and 256 (mujoco engine).
 
 Observation (40,): qpos (19: cube free joint 7, base x, y, yaw, arm 7, fingers 2), qvel
-(18: 6 + 12), goal (x, y, z). ``reward="shaped"`` (for RL): the push reward's potentials on the
+(18: 6 + 12), goal (3: x, y, z). ``reward="shaped"`` (for RL): the push reward's potentials on the
 hand's and the cube's distances (:meth:`MobilePickPlaceTask.shaped_reward`).
 """
 

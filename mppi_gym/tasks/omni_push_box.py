@@ -28,7 +28,8 @@ stall is of the horizon: 2 of 120 episodes at T 20 ended with the box aligned a 
 millimetres outside the position tolerance, which the goal term w_g (see
 :class:`OmniBoxWeights`) is for. The runs are in benchmarks/NOTES.md.
 
-Observation (26,): qpos (box free joint 7 + robot x, y, yaw), qvel (6 + 3), goal (x, y, yaw).
+Observation (22,): qpos (10: box free joint 7 + robot x, y, yaw), qvel (9: 6 + 3), goal
+(3: x, y, yaw).
 """
 
 from __future__ import annotations

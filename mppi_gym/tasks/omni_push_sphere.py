@@ -17,8 +17,8 @@ Shaped reward for RL (``reward="shaped"``): the mobile push reward of
 :mod:`mppi_gym.tasks.mobile_push` without its contact and yaw terms (the walls may be touched;
 a ball has no yaw).
 
-Observation (26,): qpos (ball free joint 7 + robot x, y, yaw), qvel (6 + 3), goal (x, y, yaw;
-the yaw is unused).
+Observation (22,): qpos (10: ball free joint 7 + robot x, y, yaw), qvel (9: 6 + 3), goal
+(3: x, y, yaw; the yaw is unused).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ with p_R the stick tip, p_O / psi_O the block's position / yaw and p_G / psi_G t
 mass and friction are randomized +-30 % in every rollout, and the world's block is drawn from the
 same ranges at every reset. The paper's metric is ``1.5 (|dx| + |dy|) + 0.01 |dpsi|`` (radians).
 
-Observation (30,): qpos (block free joint 7 + arm 7), qvel (6 + 7), goal (x, y, yaw).
+Observation (30,): qpos (14: block free joint 7 + arm 7), qvel (13: 6 + 7), goal (3: x, y, yaw).
 
 Shaped reward for RL (``gym.make(id, reward="shaped")``,
 :class:`~mppi_gym.tasks.rewards.PushReward`): per step and per stage ``w (gamma phi(s') -

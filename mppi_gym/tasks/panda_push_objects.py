@@ -18,6 +18,9 @@ E      T shape: 14 x 4 cm bar on a 4 x 8 cm stem    0.4         1
 =====  ===========================================  ==========  ========
 
 The goal is ``goal=0, 1, 2`` or, by default, drawn from the three by the episode's seed.
+
+Observation (30,), as PandaPush's: qpos (14: object free joint 7 + arm 7), qvel (13: 6 + 7),
+goal (3: x, y, yaw).
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ As for the point robot, the collision cost is the contact force on the obstacles
 ``contact`` sensors).
 Success: the end effector within 0.05 m of the goal without ever touching an obstacle.
 
-Observation (37,): qpos (7), qvel (7), goal (x, y, z), obstacles 5 x (x, y, z, radius).
+Observation (37,): qpos (7), qvel (7), goal (3: x, y, z), scene (20: obstacles 5 x
+(x, y, z, radius)).
 
 Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
 step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distance to the goal

@@ -6,7 +6,8 @@ Velocity control of x, y and yaw (at most 1.5 m/s, rad/s per axis). Each episode
 simulator's contact force on the obstacles (MuJoCo ``contact`` sensors), as in the paper.
 Success: within 0.1 m of the goal without ever touching an obstacle.
 
-Observation (23,): qpos (x, y, yaw), qvel (3), goal (x, y), obstacles 5 x (x, y, radius).
+Observation (23,): qpos (3: x, y, yaw), qvel (3), goal (2: x, y), scene (15: obstacles 5 x
+(x, y, radius)).
 
 Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
 step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the goal [m],
