@@ -36,6 +36,7 @@ import numpy as np
 from mppi_gym.engines.base import FieldEdits, SensorLayout, Trajectory
 from mppi_gym.randomization import Randomization
 from mppi_gym.settings import MPPIConfig, PlannerSettings
+from mppi_gym.tasks.checks import check_cost_terms
 
 if TYPE_CHECKING:
     from mppi_gym.tasks.rewards import EpisodeReward
@@ -285,60 +286,10 @@ class Task(abc.ABC):
     def check_cost_terms(self, num_samples: int, horizon: int) -> None:
         """Refuse :meth:`cost_terms` that do not return a non-empty mapping of names to (K, T)
         real arrays for K = ``num_samples``, T = ``horizon``, or that are not pure
-        ``jax.numpy``; the message names the term and the shape got and expected.
-
-        Nothing runs: the cost is traced with abstract arrays (``jax.eval_shape``), so this is
-        cheap enough for every agent and world to call once when it is built. Without it, a
-        (K,) term would be discounted over the samples (every rollout the same cost) and the
-        other mistakes would surface as IndexError or a broadcasting error deep in the update.
-
-        Raises:
-            TypeError: not a mapping, a term that is not an array of real numbers, or NumPy
-                (or Python control flow on values) inside ``cost_terms``.
-            ValueError: an empty mapping, or a term of another shape than (K, T).
-        """
-        name = type(self).__name__
-        k, t = int(num_samples), int(horizon)
-        real = jax.dtypes.canonicalize_dtype(np.float64)  # float32 unless JAX's x64 is on
-        traj = Trajectory(
-            qpos=jax.ShapeDtypeStruct((k, t, self.nq), real),
-            qvel=jax.ShapeDtypeStruct((k, t, self.nv), real),
-            sensordata=jax.ShapeDtypeStruct((k, t, self.nsensordata), real),
-            layout=self.layout,
-        )
-        controls = jax.ShapeDtypeStruct((k, t, self.nu), real)
-        goal = jax.ShapeDtypeStruct((self.goal_dim,), real)
-        try:
-            terms = jax.eval_shape(self.cost_terms, traj, controls, goal)
-        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
-                jax.errors.TracerIntegerConversionError) as err:
-            raise TypeError(
-                f"{name}.cost_terms must be pure jax.numpy: it runs traced inside jax.jit, "
-                "where NumPy calls (np.asarray, np.linalg, ...) and Python if/float() on the "
-                f"trajectory fail; use jnp and jnp.where instead. JAX said: {err}") from err
-        except Exception as err:
-            err.add_note(f"(raised by {name}.cost_terms on a trajectory of K={k} rollouts of "
-                         f"T={t} steps)")
-            raise
-        expected = f"a mapping of names to (K, T) = {(k, t)} arrays"
-        if not isinstance(terms, Mapping):
-            got = (f"one array of shape {terms.shape}" if isinstance(terms, jax.ShapeDtypeStruct)
-                   else type(terms).__name__)
-            raise TypeError(f"{name}.cost_terms must return {expected}, got {got}")
-        if not terms:
-            raise ValueError(f"{name}.cost_terms returned no terms; it must return {expected}")
-        for term, value in terms.items():
-            if not isinstance(value, jax.ShapeDtypeStruct):
-                raise TypeError(f"{name}.cost_terms term {term!r} is a "
-                                f"{type(value).__name__}, not an array; it must return "
-                                f"{expected}")
-            if value.shape != (k, t):
-                raise ValueError(f"{name}.cost_terms term {term!r} has shape {value.shape}, "
-                                 f"expected (K, T) = {(k, t)}: one cost per rollout and step")
-            if not (np.issubdtype(value.dtype, np.floating)
-                    or np.issubdtype(value.dtype, np.integer) or value.dtype == np.bool_):
-                raise TypeError(f"{name}.cost_terms term {term!r} has dtype {value.dtype}; "
-                                "costs are real numbers")
+        ``jax.numpy``; the message names the term and the shape got and expected. Traced with
+        abstract arrays, nothing runs: every agent and world calls it once when built (see
+        :func:`mppi_gym.tasks.checks.check_cost_terms`)."""
+        check_cost_terms(self, num_samples, horizon)
 
     def total_cost(self, traj: Trajectory, controls: jax.Array, goal: jax.Array) -> jax.Array:
         """(K, T) sum of :meth:`cost_terms`."""
