@@ -13,6 +13,10 @@ The observation is what a real robot would measure::
 
 ``scene`` carries task parameters that are not MuJoCo state (an obstacle layout drawn per
 episode); the planner writes them into its model copies through :meth:`Task.scene_edits`.
+To try a layout (e.g. in :meth:`Task.sample_episode`: does an obstacle touch the robot?), write
+the edits into a copy with :func:`~mppi_gym.engines.apply_edits` (``copy = model.__copy__()``;
+``apply_edits(copy, self.scene_edits(copy, scene))``), or into the model itself and call the
+``undo`` it returns.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 from mppi_gym.engines.base import FieldEdits, SensorLayout, Trajectory
 from mppi_gym.randomization import Randomization
 from mppi_gym.settings import MPPIConfig, PlannerSettings
+from mppi_gym.tasks.checks import check_cost_terms
 
 if TYPE_CHECKING:
     from mppi_gym.tasks.rewards import EpisodeReward
@@ -151,16 +156,26 @@ class Task(abc.ABC):
         self.randomization = (randomization if randomization is not None
                               else self.default_randomization)
         self.planner = planner if planner is not None else self.default_planner
+        substeps = self.substeps
+        # Checked here, before anything divides by it (the world's frame_skip, control_dt).
+        if (not isinstance(substeps, int | np.integer) or isinstance(substeps, bool | np.bool_)
+                or substeps < 1):
+            raise ValueError(f"{name}.substeps must be a positive int (physics steps per "
+                             f"control step), got {substeps!r}")
+        file = getattr(self, "model_file", None)
+        source = (f" ({file if os.path.isabs(file) else asset_path(file)})"
+                  if isinstance(file, str) and file and type(self).spec is Task.spec else "")
         try:
             model = self.spec().compile()
         except ValueError as err:
-            file = getattr(self, "model_file", None)
-            source = (f" ({file if os.path.isabs(file) else asset_path(file)})"
-                      if file and type(self).spec is Task.spec else "")
             raise ValueError(f"the model of task {name}{source} does not compile: {err}"
                              ) from err
+        if model.nu == 0:
+            raise ValueError(f"the model of task {name}{source} has no actuators (nu = 0): "
+                             "there is nothing to plan; add an <actuator> for each control")
         self.nq, self.nv, self.nu = model.nq, model.nv, model.nu
         self.layout = SensorLayout.from_model(model)
+        self.nsensordata = model.nsensordata
         self.control_dt = float(model.opt.timestep) * self.substeps
         limited = model.actuator_ctrllimited.astype(bool)
         # (nu,) each control's range; -inf / inf where the actuator is not limited
@@ -221,7 +236,9 @@ class Task(abc.ABC):
 
     def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
         """Model-field edits that put ``scene`` (scene_dim,) into a model copy (world and
-        planner alike); e.g. :func:`~mppi_gym.engines.base.primitive_geom_edits`."""
+        planner alike); e.g. :func:`~mppi_gym.engines.primitive_geom_edits`. They are written
+        by :func:`~mppi_gym.engines.apply_edits`, which a task can call itself to try a
+        layout on a copy of ``model``."""
         return {}
 
     def brake_action(self) -> np.ndarray:
@@ -266,9 +283,20 @@ class Task(abc.ABC):
         """Each cost term (K, T) of the trajectories (K, T, ...) under ``controls`` (K, T, nu),
         for ``goal`` (goal_dim,); pure ``jax.numpy``, read from ``traj.sensor(name)``."""
 
+    def check_cost_terms(self, num_samples: int, horizon: int) -> None:
+        """Refuse :meth:`cost_terms` that do not return a non-empty mapping of names to (K, T)
+        real arrays for K = ``num_samples``, T = ``horizon``, or that are not pure
+        ``jax.numpy``; the message names the term and the shape got and expected. Traced with
+        abstract arrays, nothing runs: every agent and world calls it once when built (see
+        :func:`mppi_gym.tasks.checks.check_cost_terms`)."""
+        check_cost_terms(self, num_samples, horizon)
+
     def total_cost(self, traj: Trajectory, controls: jax.Array, goal: jax.Array) -> jax.Array:
         """(K, T) sum of :meth:`cost_terms`."""
         terms = list(self.cost_terms(traj, controls, goal).values())
+        if not terms:
+            raise ValueError(f"{type(self).__name__}.cost_terms returned no terms; it must "
+                             "return a mapping of names to (K, T) arrays")
         total = terms[0]
         for term in terms[1:]:
             total = total + term
@@ -280,7 +308,11 @@ class Task(abc.ABC):
         """The start state, goal and scene of one episode, drawn from ``rng`` alone.
 
         ``model`` is the world's (possibly randomized) model, e.g. for joint addresses or a
-        reachability check.
+        reachability check. It holds no scene edits: the world puts back what the previous
+        episode's :meth:`scene_edits` wrote before it calls this (and applies this episode's
+        after). To check a layout, edit a copy (see :func:`~mppi_gym.engines.apply_edits`).
+        The world checks the returned Episode: qpos (nq,), qvel (nv,), goal (goal_dim,) and
+        scene (scene_dim,), all finite.
         """
         raise NotImplementedError(
             f"{type(self).__name__} defines no sample_episode(model, rng): a planner needs only "
