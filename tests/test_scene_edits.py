@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mppi_gym.engines import State, make_engine
-from mppi_gym.engines.base import apply_edits, primitive_geom_edits
+from mppi_gym.engines.model_edits import apply_edits, primitive_geom_edits
 from mppi_gym.settings import MujocoSettings, WarpSettings
 
 # Obstacles parked far away in the world body; no <flag midphase="disable"/> here.
@@ -197,7 +197,7 @@ def test_apply_edits_undo_and_refusals_leave_the_model_as_compiled():
     with pytest.raises(ValueError, match=r"edit of geom_size: cannot write values of shape"):
         apply_edits(model, {"geom_pos": ([grown], [[1.0, 2.0, 3.0]]),
                             "geom_size": ([grown], [[1.0, 2.0]])})
-    with pytest.raises(ValueError, match=r"geom 'robot': sizes must be > 0"):
+    with pytest.raises(ValueError, match=r"geom 'robot' \(mjGEOM_SPHERE\): sizes must be > 0"):
         apply_edits(model, {"geom_size": ([model.geom("robot").id], [[0.0, 0.0, 0.0]])})
     for field, values in before.items():
         np.testing.assert_array_equal(getattr(model, field), values, err_msg=field)
