@@ -184,7 +184,7 @@ def test_scene_edits_reach_every_engine(mjx_pair):
 
 
 def test_geom_offset_edits_clear_the_sameframe_shortcut(pusher_model):
-    from mppi_gym.engines.base import apply_edits
+    from mppi_gym.engines.model_edits import apply_edits
 
     box = mujoco.mj_name2id(pusher_model, mujoco.mjtObj.mjOBJ_GEOM, "box")
     assert pusher_model.geom_sameframe[box] != 0  # compiled: geom frame == body frame
@@ -221,7 +221,7 @@ def test_auto_engine_is_mujoco_without_gpu():
 
 def test_primitive_geom_edits_match_the_compiler():
     """A resized geom gets the bounding radius and box MuJoCo would have compiled for it."""
-    from mppi_gym.engines.base import primitive_geom_edits
+    from mppi_gym.engines.model_edits import primitive_geom_edits
 
     def scene(sizes):
         geoms = "".join(
@@ -238,7 +238,7 @@ def test_primitive_geom_edits_match_the_compiler():
     sizes = np.array([np.pad(np.array(large[n].split(), float), (0, 3 - len(large[n].split())))
                       for n in names])
     edits = primitive_geom_edits(model, names, target.geom_pos, sizes)
-    from mppi_gym.engines.base import apply_edits
+    from mppi_gym.engines.model_edits import apply_edits
 
     apply_edits(model, edits)
     np.testing.assert_allclose(model.geom_rbound, target.geom_rbound, rtol=1e-9)

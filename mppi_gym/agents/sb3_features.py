@@ -111,7 +111,7 @@ def _reach(task: Any) -> FeatureMap:
 
 
 def _reach_links(task: Any) -> FeatureMap:
-    from mppi_gym.engines.base import apply_edits
+    from mppi_gym.engines.model_edits import apply_edits
     from mppi_gym.tasks.panda_reach import EE_SITE, OBSTACLES
 
     model = task.spec().compile()

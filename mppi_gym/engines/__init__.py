@@ -20,9 +20,8 @@ from mppi_gym.engines.base import (
     SensorLayout,
     State,
     Trajectory,
-    apply_edits,
-    primitive_geom_edits,
 )
+from mppi_gym.engines.model_edits import apply_edits, primitive_geom_edits
 
 ENGINES: dict[str, tuple[str, str]] = {
     "mujoco": ("mppi_gym.engines.mujoco", "MujocoEngine"),

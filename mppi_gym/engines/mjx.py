@@ -20,10 +20,9 @@ from mppi_gym.engines.base import (
     FieldEdits,
     State,
     Trajectory,
-    apply_edits,
-    copies_with_solver_iterations,
 )
 from mppi_gym.engines.mjx_import import mjx  # MJX's import-time prints go to stderr
+from mppi_gym.engines.model_edits import apply_edits, copies_with_solver_iterations
 from mppi_gym.settings import MjxSettings
 
 

@@ -26,7 +26,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory, apply_edits
+from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory
+from mppi_gym.engines.model_edits import apply_edits
 from mppi_gym.settings import MujocoSettings
 
 # The one process-wide mju_user_warning handler, installed only while some rollout runs (and

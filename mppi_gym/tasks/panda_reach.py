@@ -31,7 +31,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mppi_gym.engines.base import FieldEdits, Trajectory, apply_edits, primitive_geom_edits
+from mppi_gym.engines.base import FieldEdits, Trajectory
+from mppi_gym.engines.model_edits import apply_edits, primitive_geom_edits
 from mppi_gym.robots import PANDA_HOME, attach_robot, panda_spec
 from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path

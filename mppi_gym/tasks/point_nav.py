@@ -30,7 +30,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mppi_gym.engines.base import FieldEdits, Trajectory, primitive_geom_edits
+from mppi_gym.engines.base import FieldEdits, Trajectory
+from mppi_gym.engines.model_edits import primitive_geom_edits
 from mppi_gym.settings import MPPIConfig
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.checks import positive, positive_range

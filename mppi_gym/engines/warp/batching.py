@@ -19,7 +19,7 @@ import mujoco_warp as mjw
 import numpy as np
 import warp as wp
 
-from mppi_gym.engines.base import copies_with_solver_iterations
+from mppi_gym.engines.model_edits import copies_with_solver_iterations
 from mppi_gym.engines.warp import _mjw
 
 __all__ = [
@@ -56,7 +56,7 @@ def engine_copies(variants: Sequence[mujoco.MjModel], iterations: int | None,
 
 def clear_neutral_flags(models: Sequence[mujoco.MjModel]) -> None:
     """Clear, in place, the disable flags MuJoCo Warp rejects but acts as if set (an edit that
-    moves geoms sets the midphase flag again: see ``engines.base.apply_edits``)."""
+    moves geoms sets the midphase flag again: see ``engines.model_edits.apply_edits``)."""
     for m in models:
         m.opt.disableflags &= ~_NEUTRAL_DISABLE
 

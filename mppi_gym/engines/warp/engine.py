@@ -23,7 +23,8 @@ import mujoco_warp as mjw
 import numpy as np
 import warp as wp
 
-from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory, apply_edits
+from mppi_gym.engines.base import Engine, FieldEdits, State, Trajectory
+from mppi_gym.engines.model_edits import apply_edits
 from mppi_gym.engines.warp import batching
 from mppi_gym.engines.warp.diagnostics import (
     BufferUsage,
