@@ -127,20 +127,24 @@ def test_an_all_diverged_plan_brakes_and_warns(engine, settings):
         agent.close()
 
 
-def test_the_world_reports_its_own_instability():
+def test_the_world_reports_its_own_instability(tmp_path, monkeypatch, capfd):
+    # ... in info, without MuJoCo C printing it or writing MUJOCO_LOG.TXT into the user's folder.
+    monkeypatch.chdir(tmp_path)
     env = gym.make("mppi_gym/PointNav-v0")
     try:
         env.reset(seed=0)
         action = np.zeros(env.action_space.shape)
         _, _, _, truncated, info = env.step(action)
-        assert info["unstable"] is False and not truncated
+        assert info["unstable"] is False and not truncated and "mujoco_warnings" not in info
         env.unwrapped.data.qvel[0] = 1e30
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             _, _, _, truncated, info = env.step(action)
-        assert info["unstable"] is True and truncated
+        assert info["unstable"] is True and truncated and info["mujoco_warnings"] >= 1
     finally:
         env.close()
+    assert "WARNING" not in capfd.readouterr().out
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_state_bound_is_checked():

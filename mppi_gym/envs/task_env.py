@@ -20,7 +20,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
-from mppi_gym.engines.base import Trajectory, apply_edits
+from mppi_gym.engines.base import Trajectory
+from mppi_gym.engines.model_edits import apply_edits
+from mppi_gym.engines.mujoco import counted_warnings
 from mppi_gym.envs.registry import build_task
 from mppi_gym.randomization import randomize_spec
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
@@ -252,12 +254,15 @@ class TaskEnv(MujocoEnv):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action holds NaN or inf: {action}")
         warned = self._instability_warnings()
-        self.do_simulation(action, self.frame_skip)
+        # MuJoCo's own warnings are taken (not printed, no MUJOCO_LOG.TXT in the user's
+        # folder): info["unstable"] reports the ones that matter, "mujoco_warnings" counts all.
+        with counted_warnings() as seen:
+            self.do_simulation(action, self.frame_skip)
+            # A physics step computes sensors, contacts and positions before it integrates:
+            # bring them to the state the action produced, which the step's cost and metrics
+            # read (as the planner's rollouts do). It leaves the state and next step unchanged.
+            mujoco.mj_forward(self.model, self.data)
         unstable = self._instability_warnings() > warned
-        # A physics step computes sensors, contacts and positions before it integrates: bring
-        # them to the state the action produced, which the step's cost and metrics read (as
-        # the planner's rollouts do). It leaves the state and the next step unchanged.
-        mujoco.mj_forward(self.model, self.data)
         self._steps += 1
         traj = Trajectory(
             qpos=self.data.qpos[None, None].copy(), qvel=self.data.qvel[None, None].copy(),
@@ -269,6 +274,8 @@ class TaskEnv(MujocoEnv):
         cost = float(sum(terms.values()))
         info: dict[str, Any] = {f"cost_{name}": value for name, value in terms.items()}
         info["unstable"] = unstable
+        if seen:
+            info["mujoco_warnings"] = len(seen)
         info.update(self._metrics.step(self.model, self.data, self._steps * self.dt))
         if "is_success" not in info:
             raise KeyError(f"{type(self._metrics).__name__}.step returned no 'is_success'")
