@@ -202,7 +202,8 @@ def episode_differences(reference: Sequence[dict[str, Any]], run: Sequence[dict[
         return [f"{len(reference)} episodes in the reference, {len(run)} in the run"]
     out = []
     for ref, new in zip(reference, run, strict=True):
-        keys = (set(ref) | set(new)) - {"act_ms_median"}
+        keys = {k for k in set(ref) | set(new)
+                if not (k.startswith("act_ms") or k == "first_act_ms")}
         for key in sorted(keys):
             a, b = ref.get(key), new.get(key)
             if a is None or b is None:

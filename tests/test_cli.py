@@ -292,7 +292,15 @@ def test_planner_options_reach_the_planners_copies_and_the_report(tmp_path):
 
 def test_point_nav_runs_give_the_committed_results(tmp_path):
     """`mppi-gym run` on seeds 0.. reproduces the committed reference episode for episode
-    (benchmarks/point_nav_cpu.json, 100 episodes; the first three here)."""
+    (benchmarks/point_nav_cpu.json, 100 episodes; the first three here), to a tolerance.
+
+    The reference was made on another CPU, and floating point differs between CPUs (XLA and
+    MuJoCo pick other vector code, so sums round differently): a reference from elsewhere can
+    only agree to a tolerance, while on one machine a run replays bit for bit (checked here
+    too). Emulating other CPUs here with
+    XLA_FLAGS=--xla_cpu_max_isa=AVX or SSE4_2 moved the metrics of seeds 0-9 by at most 2e-7
+    relative and no step count; rtol 1e-4 leaves 500 times that, and still sees a 0.1 % change.
+    """
     reference = json.loads((Path(__file__).parents[1] / "benchmarks" / "point_nav_cpu.json")
                            .read_text())
     path = tmp_path / "run.json"
@@ -310,7 +318,14 @@ def test_point_nav_runs_give_the_committed_results(tmp_path):
     extra = {k: e[k] for e in run["episodes"] for k in e if k not in known}
     assert set(extra) <= {"unstable"} and not any(extra.values()), extra
     same_fields = [{k: v for k, v in e.items() if k in known} for e in run["episodes"]]
-    assert episode_differences(reference["episodes"][:3], same_fields) == []
+    assert episode_differences(reference["episodes"][:3], same_fields, rtol=1e-4,
+                               atol=1e-9) == []
     # The comparison is sharp: one changed result is found.
     changed = [dict(same_fields[0], path_length=same_fields[0]["path_length"] * 1.001)]
-    assert episode_differences(reference["episodes"][:1], changed) != []
+    assert episode_differences(reference["episodes"][:1], changed, rtol=1e-4, atol=1e-9) != []
+    # On this machine the same seed replays to the last bit.
+    again = tmp_path / "again.json"
+    assert main(["run", "mppi_gym/PointNav-v0", "--episodes", "1", "--seed", "0",
+                 "--engine", "mujoco", "--json", str(again)]) == 0
+    replay = json.loads(again.read_text())["episodes"]
+    assert episode_differences(run["episodes"][:1], replay, rtol=0.0, atol=0.0) == []
