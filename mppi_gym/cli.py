@@ -36,6 +36,7 @@ from mppi_gym.realtime.commands import (
     check_realtime_arguments,
     run_realtime,
 )
+from mppi_gym.realtime.planners import realtime_rollout_budget
 from mppi_gym.viewer.commands import (
     add_view_command,
     add_viewer_arguments,
@@ -132,6 +133,12 @@ def _world_and_agent(args: argparse.Namespace) -> tuple[Any, Any]:
         engine = resolve_engine(args.engine)
         engine_class(engine)  # ImportError where the engine's optional packages are missing
         settings = replace_from_strings(task.planner.engine(engine), args.engine_option)
+        given = {item.partition("=")[0].strip() for item in args.engine_option}
+        if getattr(args, "realtime", False) and "budget_ms" not in given:
+            # Real time plans less rather than late: a rollout budget that follows the rate.
+            rate = args.rate if args.rate is not None else 1.0 / task.control_dt
+            settings, line = realtime_rollout_budget(engine, settings, rate)
+            print(f"real time: {line}", file=sys.stderr)
         agent = MPPIAgent(task, config, engine=engine, settings=settings)
     except (TypeError, ValueError, ImportError) as err:
         env.close()

@@ -26,7 +26,11 @@ from mppi_gym.realtime import (
     summarize_realtime,
 )
 from mppi_gym.realtime.commands import budget_hint, realtime_table
-from mppi_gym.realtime.planners import PlanFollower
+from mppi_gym.realtime.planners import (
+    REALTIME_BUDGET_FRACTION,
+    PlanFollower,
+    realtime_rollout_budget,
+)
 from mppi_gym.settings import MujocoSettings
 
 ID = "mppi_gym/PointNav-v0"
@@ -257,7 +261,7 @@ def test_a_budgeted_planner_reports_the_samples_it_rolled_out(capsys):
 
 def test_a_run_that_misses_deadlines_is_told_of_the_rollout_budget(small_agent):
     summary = {"planner": {"missed_fraction": 0.05, "rate_hz": 25.0}}
-    assert "--engine-option budget_ms=32 " in budget_hint(summary, small_agent)
+    assert "--engine-option budget_ms=20 " in budget_hint(summary, small_agent)
     assert budget_hint({"planner": {"missed_fraction": 0.005, "rate_hz": 25.0}},
                        small_agent) is None
     budgeted = MPPIAgent(small_agent.task, small_agent.config, engine="mujoco",
@@ -279,7 +283,32 @@ def test_run_realtime_cli(tmp_path, capsys):
     assert report["command"].startswith("mppi-gym run") and report["machine"]["cores"] >= 1
     assert len(report["episodes"]) == 2 and report["summary"]["world"]["steps"] == 20
     assert {"missed_fraction", "achieved_rate_hz"} <= set(report["summary"]["planner"])
+    # Real time plans within a rollout budget that follows the rate unless told otherwise,
+    # and says how many samples it rolled out.
+    assert report["engine_settings"]["budget_ms"] == pytest.approx(
+        REALTIME_BUDGET_FRACTION * 1e3 / 25)
+    assert "samples rolled out" in out
+    assert report["summary"]["samples"]["num_samples"] == 16
+    assert main(["run", ID, "--engine", "mujoco", "--samples", "16", "--horizon", "4",
+                 "--realtime", "--episodes", "1", "--env-kwarg", "max_episode_steps=3",
+                 "--engine-option", "budget_ms=None", "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["engine_settings"]["budget_ms"] is None
     assert main(["run", ID, "--rate", "25"]) == 2
     assert "only apply with --realtime" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["run", ID, "--realtime", "--rate", "0"])
+
+
+def test_real_time_gives_the_rollout_a_budget_where_the_engine_can_keep_one():
+    settings, line = realtime_rollout_budget("mujoco", MujocoSettings(nthread=1), 25.0)
+    assert settings == MujocoSettings(nthread=1, budget_ms=REALTIME_BUDGET_FRACTION * 40.0)
+    assert "rollout budget" in line and "25 Hz" in line
+    kept, line = realtime_rollout_budget("mujoco", MujocoSettings(budget_ms=7.0), 25.0)
+    assert kept.budget_ms == 7.0 and "as given" in line
+    from mppi_gym.settings import MjxSettings
+
+    unbounded = MjxSettings()
+    same, line = realtime_rollout_budget("mjx", unbounded, 25.0)
+    assert same is unbounded and "cannot bound" in line
+    with pytest.raises(ValueError, match="rate_hz"):
+        realtime_rollout_budget("mujoco", MujocoSettings(), 0.0)

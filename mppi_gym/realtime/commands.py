@@ -18,7 +18,11 @@ from collections.abc import Callable
 from typing import Any
 
 from mppi_gym.realtime.loop import RealtimeLoop
-from mppi_gym.realtime.planners import AgentPlanner, RealtimeSettings
+from mppi_gym.realtime.planners import (
+    REALTIME_BUDGET_FRACTION,
+    AgentPlanner,
+    RealtimeSettings,
+)
 from mppi_gym.realtime.stats import EpisodeRecord, summarize_realtime
 
 __all__ = ["add_realtime_arguments", "add_serve_command", "realtime_table", "run_realtime"]
@@ -79,7 +83,7 @@ def realtime_table(summary: dict[str, Any]) -> str:
         ("act [ms]", f"median {act['median']:.1f}, p99 {act['p99']:.1f}"),
     ]
     samples = summary.get("samples") or {}
-    if samples and samples["short_fraction"] > 0:
+    if samples:
         rows.append(("samples rolled out", f"median {samples['median']:g} of "
                      f"{samples['num_samples']}, least {samples['min']}; "
                      f"{100 * samples['short_fraction']:.1f} % of plans short "
@@ -100,7 +104,8 @@ def budget_hint(summary: dict[str, Any], agent: Any) -> str | None:
         return None
     period_ms = 1e3 / planner["rate_hz"]
     return (f"hint: {100 * planner['missed_fraction']:.1f} % of deadlines missed; "
-            f"--engine-option budget_ms={0.8 * period_ms:.0f} keeps each rollout to 80 % of "
+            f"--engine-option budget_ms={REALTIME_BUDGET_FRACTION * period_ms:.0f} (the "
+            f"default in real time) keeps each rollout to {REALTIME_BUDGET_FRACTION:.0%} of "
             "the planner's period, with fewer samples where a step is slow (or lower "
             "--samples)")
 

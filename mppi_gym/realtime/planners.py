@@ -16,8 +16,12 @@ import numpy as np
 
 from mppi_gym.settings import settings
 
-__all__ = ["AgentPlanner", "Command", "Plan", "PlanFollower", "Planner", "RealtimeSettings",
-           "plan_diagnostics"]
+__all__ = ["REALTIME_BUDGET_FRACTION", "AgentPlanner", "Command", "Plan", "PlanFollower",
+           "Planner", "RealtimeSettings", "plan_diagnostics", "realtime_rollout_budget"]
+
+# The share of the planner's period a real-time rollout may take by default: the rest is for
+# the update, the host copy and the thread hand-offs, which also slow down under load.
+REALTIME_BUDGET_FRACTION = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,3 +200,26 @@ class PlanFollower:
         if index >= len(actions):
             return Command(self.brake, "brake", "exhausted", seq)
         return Command(actions[index], "plan", "", seq, index)
+
+
+def realtime_rollout_budget(engine: str, settings: Any, rate_hz: float,
+                            fraction: float = REALTIME_BUDGET_FRACTION) -> tuple[Any, str]:
+    """An engine's settings for real time at ``rate_hz``, and a line saying what was chosen.
+
+    A real-time planner should meet its rate by planning less, not by missing it: where the
+    engine can bound a rollout's time (``mujoco``: ``MujocoSettings.budget_ms``) and no budget
+    is set, the rollout gets ``fraction`` of the period, with fewer samples where the machine
+    is slow. Settings that already hold a budget are kept. Engines that cannot bound their
+    time (``mjx``, ``warp``) keep their settings and the line says so.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+    if not hasattr(settings, "budget_ms"):
+        return settings, (f"the {engine!r} engine cannot bound a rollout's time: a slow step "
+                          "misses its deadline rather than planning fewer samples")
+    if settings.budget_ms is not None:
+        return settings, f"rollout budget {settings.budget_ms:g} ms (as given)"
+    budget = round(fraction * 1e3 / rate_hz, 3)
+    return (dataclasses.replace(settings, budget_ms=budget),
+            f"rollout budget {budget:g} ms ({fraction:.0%} of the {rate_hz:g} Hz period; "
+            "--engine-option budget_ms=None rolls out all K every time)")
