@@ -4,7 +4,7 @@ One control step::
 
     V = clip(U + E)                                   (K, T, nu), E drawn once
     traj = engine.rollout(state, V)                   (K, T, ...)
-    S_k = sum_t gamma^t C(x_{t,k}, v_{t,k})           (K,)
+    S_k = sum_t gamma^t C(x_{t+1,k}, v_{t,k})         (K,)  x_{t+1}: the state v_t produced
     w_k = exp(-(S_k - min S) / beta) / eta            eta = sum of the unnormalised weights
     beta <- 0.9 beta if eta > eta_max; 1.2 beta if eta < eta_min
     U* = sum_k w_k V_k;  apply u*_0;  U <- [u*_1, ..., u*_{T-1}, u*_{T-1}]
