@@ -103,7 +103,7 @@ def test_update_variants_act_the_same(options):
 
 def test_pinned_update_writes_to_host_memory():
     def update(x):
-        return {"host": x[:2] * 2.0, "next_controls": x + 1.0, "next_beta": x[0],
+        return {"host": x[:2] * 2.0, "next_controls": x + 1.0, "next_state": x[0],
                 "costs": x, "weights": x}
 
     (device,) = jnp.zeros(1).devices()

@@ -16,12 +16,15 @@ PACKAGE = ROOT / "mppi_gym"
 FORBIDDEN = {
     "settings": ("mppi_gym.",),
     "randomization": ("mppi_gym.",),
-    "robots": ("mppi_gym.engines", "mppi_gym.tasks", "mppi_gym.agents", "mppi_gym.envs",
-               "mppi_gym.bench", "mppi_gym.cli"),
-    "engines": ("mppi_gym.tasks", "mppi_gym.agents", "mppi_gym.envs", "mppi_gym.bench",
-                "mppi_gym.cli", "mppi_gym.evaluation"),
-    "tasks": ("gymnasium", "mppi_gym.agents", "mppi_gym.envs", "mppi_gym.bench", "mppi_gym.cli",
-              "mppi_gym.evaluation"),
+    "robots": ("mppi_gym.engines", "mppi_gym.tasks", "mppi_gym.planners", "mppi_gym.agents",
+               "mppi_gym.envs", "mppi_gym.bench", "mppi_gym.cli"),
+    "engines": ("mppi_gym.tasks", "mppi_gym.planners", "mppi_gym.agents", "mppi_gym.envs",
+                "mppi_gym.bench", "mppi_gym.cli", "mppi_gym.evaluation"),
+    "tasks": ("gymnasium", "mppi_gym.planners", "mppi_gym.agents", "mppi_gym.envs",
+              "mppi_gym.bench", "mppi_gym.cli", "mppi_gym.evaluation"),
+    # planners/ sits beside agents/: agents may build on the planners, never the reverse.
+    "planners": ("mppi_gym.agents", "mppi_gym.envs", "mppi_gym.bench", "mppi_gym.cli",
+                 "mppi_gym.evaluation"),
     "agents": ("mppi_gym.envs", "mppi_gym.bench", "mppi_gym.cli"),
     "envs": ("mppi_gym.bench", "mppi_gym.cli"),
     "evaluation": ("mppi_gym.bench", "mppi_gym.cli", "mppi_gym.envs"),
@@ -30,7 +33,8 @@ FORBIDDEN = {
     "viewer": ("mppi_gym.cli",),  # with the commands: it imports envs, agents and realtime
 }
 # ... and no layer below the commands imports the viewer.
-for _layer in ("settings", "randomization", "robots", "engines", "tasks", "agents", "envs",
+for _layer in ("settings", "randomization", "robots", "engines", "tasks", "planners", "agents",
+               "envs",
                "evaluation", "bench"):
     if "mppi_gym." not in FORBIDDEN[_layer]:
         FORBIDDEN[_layer] = (*FORBIDDEN[_layer], "mppi_gym.viewer")

@@ -1,0 +1,64 @@
+"""What the planners share beside the base class: their model variants, the observation as an
+array, the stage timer's mark."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mppi_gym.engines.model_edits import apply_options
+from mppi_gym.randomization import Randomization, make_variants
+from mppi_gym.settings import MPPIConfig
+from mppi_gym.tasks.base import Task
+
+__all__ = ["as_observation", "mark", "no_finite_rollout", "planner_variants"]
+
+
+def planner_variants(task: Task, config: MPPIConfig, varies_meshes: bool = True
+                     ) -> tuple[list[mujoco.MjModel], Randomization]:
+    """The planner's ``config.num_variants`` model copies of ``task`` and the ranges they were
+    drawn from: the task's planner spec, randomization (for an engine that can or cannot vary
+    meshes), the MjOption fields and time step (``task.planner_substeps``) of its planner."""
+    randomization = task.planner_randomization(varies_meshes)
+    variants = make_variants(task.planner_spec(), randomization, config.num_variants,
+                             config.seed)
+    for variant in variants:
+        apply_options(variant, task.planner.options)
+        if task.planner_substeps != task.substeps:
+            variant.opt.timestep = task.control_dt / task.planner_substeps
+    return variants, randomization
+
+
+def as_observation(obs: Any) -> np.ndarray:
+    """``obs`` as a float64 array; anything that is not real numbers is refused by name."""
+    if isinstance(obs, np.ndarray) and np.iscomplexobj(obs):
+        raise TypeError(f"observation must hold real numbers, got dtype {obs.dtype}")
+    try:
+        # Integers are numbers: an int observation plans exactly as the same floats.
+        return np.asarray(obs, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise TypeError(f"observation must be an array of numbers (the env's observation), "
+                        f"got {type(obs).__name__}: {err}") from None
+
+
+def mark(timer: Callable[[str, float], None], stage: str, since: float) -> float:
+    """Report ``stage`` as having taken the time since ``since``; returns now."""
+    now = time.perf_counter()
+    timer(stage, now - since)
+    return now
+
+
+def no_finite_rollout(name: str, state_bound: float, all_diverged: bool, qvel: np.ndarray
+                      ) -> str:
+    """Why no rollout of the last plan had a finite cost, and what to check."""
+    if all_diverged:
+        return (f"every {name} rollout diverged (NaN or |state| > state_bound="
+                f"{state_bound:g}, or MuJoCo reset an unstable simulation) "
+                f"from this state (max |qvel| {np.max(np.abs(qvel)):.3g}); check "
+                "the observation, and the model's timestep and solver")
+    return (f"every {name} rollout has a NaN or infinite cost; check the cost terms "
+            "and the state for NaN")
