@@ -3,6 +3,13 @@ start, ``act`` / ``predict`` and the diagnostics; each planner module adds an up
 its settings."""
 
 from mppi_gym.planners.base import PlanUpdate, SamplingPlanner, planner_variants
+from mppi_gym.planners.cem import CEM, CEMSettings
 from mppi_gym.planners.mppi import MPPI, MPPISettings
+from mppi_gym.planners.ps import PredictiveSampling, PSSettings
 
-__all__ = ["MPPI", "MPPISettings", "PlanUpdate", "SamplingPlanner", "planner_variants"]
+# The planners by the name a command line gives.
+PLANNERS: dict[str, type[SamplingPlanner]] = {"mppi": MPPI, "ps": PredictiveSampling,
+                                               "cem": CEM}
+
+__all__ = ["CEM", "MPPI", "PLANNERS", "CEMSettings", "MPPISettings", "PSSettings", "PlanUpdate",
+           "PredictiveSampling", "SamplingPlanner", "planner_variants"]
