@@ -12,9 +12,21 @@ import pytest
 
 import mppi_gym
 from mppi_gym.evaluation import run_episode
-from mppi_gym.planners import CEM, PLANNERS, CEMSettings, PredictiveSampling, SamplingPlanner
+from mppi_gym.planners import (
+    CEM,
+    PLANNERS,
+    AnnealedMPPI,
+    AnnealedSettings,
+    CEMSettings,
+    PredictiveSampling,
+    RiskAwareMPPI,
+    RiskSettings,
+    SamplingPlanner,
+)
+from mppi_gym.planners.annealed import annealing_scale
 from mppi_gym.planners.cem import elite_fit
 from mppi_gym.planners.ps import best_sample
+from mppi_gym.planners.risk import aggregate_costs
 
 RNG = np.random.default_rng(3)
 CONTROLS = jnp.asarray(RNG.normal(size=(6, 4, 2)), dtype=jnp.float32)  # (K, T, nu)
@@ -76,12 +88,79 @@ def test_cem_std_follows_the_elites_down_to_its_floor():
     planner.close()
 
 
-@pytest.mark.parametrize("name", ["ps", "cem"])
+def test_annealing_shrinks_over_rounds_and_grows_along_the_horizon():
+    s = np.stack([np.asarray(annealing_scale(i, 3, 5, 1.0, 1.0))[:, 0] for i in range(3)])
+    assert s[0, -1] == pytest.approx(1.0)  # round 0, last step: the drawn noise itself
+    assert np.all(np.diff(s, axis=0) < 0) and np.all(np.diff(s, axis=1) > 0)
+    np.testing.assert_allclose(s[2, 0], np.exp(-2 / 3 - 4 / 5), rtol=1e-6)
+
+
+def test_annealed_rolls_out_once_per_round():
+    task = mppi_gym.make_task("mppi_gym/PointNav-v0")
+    planner = AnnealedMPPI(task, dataclasses.replace(task.mppi, num_samples=32),
+                           engine="mujoco", planner_settings=AnnealedSettings(iterations=4))
+    rollout, calls = planner.engine.rollout, []
+    planner.engine.rollout = lambda *a: calls.append(1) or rollout(*a)  # type: ignore[method-assign]
+    planner.act(first_obs())
+    assert len(calls) == 4
+    planner.close()
+
+
+def test_risk_aggregates_each_sequence_over_its_variants():
+    costs = jnp.asarray([1.0, 4.0, 2.0, 3.0, 0.0, 9.0, 1.0, 1.0])  # S=2 sequences x V=4
+    np.testing.assert_allclose(aggregate_costs(costs, 4, "mean", 1.0), [2.5, 2.75])
+    np.testing.assert_allclose(aggregate_costs(costs, 4, "worst", 1.0), [4.0, 9.0])
+    np.testing.assert_allclose(aggregate_costs(costs, 4, "cvar", 0.5), [3.5, 5.0])
+    np.testing.assert_allclose(aggregate_costs(costs, 4, "cvar", 1.0), [2.5, 2.75])
+    with pytest.raises(ValueError, match="alpha must lie in"):
+        RiskSettings(alpha=0.0)
+
+
+def test_risk_puts_each_sequence_on_every_variant():
+    task = mppi_gym.make_task("mppi_gym/PointNav-v0")
+    v = 4
+    config = dataclasses.replace(task.mppi, num_samples=64, num_variants=v)
+    planner = RiskAwareMPPI(task, config, engine="mujoco",
+                            planner_settings=RiskSettings(risk="worst"))
+    for _ in range(2):  # the second plan samples around a non-zero warm start
+        planner.act(first_obs())
+    controls = np.asarray(planner.last.controls).reshape(16, v, config.horizon, planner.nu)
+    assert np.all(controls == controls[:, :1])  # sample s V + v: sequence s, variant k mod V
+    assert np.any(controls[0] != 0.0) and np.all(controls[1] == 0.0)  # mean, then brake
+    assert len(np.unique(controls[:, 0].reshape(16, -1), axis=0)) == 16
+    np.testing.assert_allclose(np.asarray(planner.last.weights).sum(), 1.0, rtol=1e-5)
+    planner.close()
+    with pytest.raises(ValueError, match="must be a multiple of num_variants"):
+        RiskAwareMPPI(task, dataclasses.replace(config, num_samples=62), engine="mujoco")
+
+
+def test_risk_on_one_variant_is_mppi():
+    task = mppi_gym.make_task("mppi_gym/PointNav-v0")
+    config = dataclasses.replace(task.mppi, num_samples=32, num_variants=1)
+    risk, mppi = RiskAwareMPPI(task, config, engine="mujoco"), PLANNERS["mppi"](
+        task, config, engine="mujoco")
+    obs = first_obs()
+    for _ in range(3):
+        np.testing.assert_array_equal(risk.act(obs), mppi.act(obs))
+    risk.close()
+    mppi.close()
+
+
+def first_obs() -> np.ndarray:
+    env = gym.make("mppi_gym/PointNav-v0")
+    obs, _ = env.reset(seed=0)
+    env.close()
+    return obs
+
+
+@pytest.mark.parametrize("name", ["ps", "cem", "annealed", "risk"])
 def test_planner_reaches_the_pointnav_goal(name):
     env = gym.make("mppi_gym/PointNav-v0", goal_distance=2.0)
     task = env.unwrapped.task
-    planner = PLANNERS[name](task, dataclasses.replace(task.mppi, num_samples=64),
-                             engine="mujoco")
+    # Risk-aware: 128 sequences on 2 variants each (MPPI itself needs more than 64 samples).
+    config = dataclasses.replace(task.mppi, num_samples=256 if name == "risk" else 64,
+                                 num_variants=2 if name == "risk" else task.mppi.num_variants)
+    planner = PLANNERS[name](task, config, engine="mujoco")
     assert isinstance(planner, SamplingPlanner)
     result = run_episode(env, planner, seed=0)
     assert result.is_success, (result.steps, result.metrics)

@@ -81,9 +81,8 @@ class SamplingPlanner:
     callable, is called with (stage, seconds) for each stage of ``act``: ``rollout``,
     ``update`` (the jitted update queued) and ``host`` (the action on the host).
 
-    A subclass sets ``name`` and ``Settings`` (a frozen settings class) and defines
-    :meth:`init_state` and :meth:`update`; it may override :meth:`noise_scale` (the noise
-    around the next plan) and ``iterations`` (rounds per control step).
+    A subclass sets ``name``, ``Settings`` and defines :meth:`init_state` and :meth:`update`;
+    it may override :meth:`noise_scale` and ``iterations`` (rounds per control step).
     """
 
     name: ClassVar[str] = "sampling"
@@ -137,8 +136,7 @@ class SamplingPlanner:
         self.low = jnp.asarray(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf))
         self.high = jnp.asarray(np.where(limited, model.actuator_ctrlrange[:, 1], np.inf))
         self.sigma = cfg.sigma_vector(self.nu)
-        self._brake_index = 1 if (cfg.mean_sample and cfg.brake_sample) else (
-            0 if cfg.brake_sample else None)
+        self._brake_index = self._brake_rows()
         self._noise = self._draw_noise(cfg.seed)
         self._sample = jax.jit(perturb, static_argnames="brake_index")
         # The update runs where JAX keeps the noise and the warm start (its default device).
@@ -175,6 +173,11 @@ class SamplingPlanner:
     def _check_config(self, config: MPPIConfig) -> None:
         """Refuse a config this planner cannot use (by default: any is fine)."""
 
+    def _brake_rows(self) -> int | tuple[int, ...] | None:
+        """The sample(s) that hold the all-zero sequence (after the mean sample, if any)."""
+        cfg = self.config
+        return (1 if cfg.mean_sample else 0) if cfg.brake_sample else None
+
     # ------------------------------------------------------------------ setup
 
     def _draw_noise(self, seed: int) -> jax.Array:
@@ -202,8 +205,7 @@ class SamplingPlanner:
         return WarmStart(controls, state)
 
     def reset(self, seed: int | None = None) -> None:
-        """Forget the warm start and the rule's state (every batch slot); with a seed, redraw
-        the noise."""
+        """Forget every slot's warm start and rule state; with a seed, redraw the noise."""
         self._plans.clear()
         if seed is not None:
             if (not isinstance(seed, int | np.integer) or isinstance(seed, bool | np.bool_)
@@ -214,9 +216,8 @@ class SamplingPlanner:
 
     # ------------------------------------------------------------------ planning
 
-    def _update_fn(self, traj: Trajectory, controls: jax.Array, goal: jax.Array,
-                   state: Any, noise: jax.Array, *, final: bool = True,
-                   next_iteration: int = 0) -> dict[str, jax.Array]:
+    def _update_fn(self, traj: Trajectory, controls: jax.Array, goal: jax.Array, state: Any,
+                   noise: jax.Array, *, final: bool, next_iteration: int) -> dict[str, jax.Array]:
         """The whole update after the rollout, as one jitted function (one device round trip).
 
         Returns the action u*_0, the next round's controls V' = clip(shift(U*) + s E) (no
@@ -233,8 +234,7 @@ class SamplingPlanner:
         best, weights = new.plan, new.weights
         finite = jnp.isfinite(rollout_costs)
         scale = self.noise_scale(new.state, next_iteration)
-        if scale is not None:
-            noise = noise * scale
+        noise = noise if scale is None else noise * scale
         next_controls = perturb(time_shift(best) if final else best, noise, self.low,
                                 self.high, self._brake_index)
         action = jnp.clip(best[0], self.low, self.high)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["discounted_cost", "effective_sample_size", "importance_weights", "perturb",
            "rollout_diverged", "time_shift", "update_beta"]
@@ -52,12 +53,15 @@ def perturb(
     noise: jax.Array,
     low: jax.Array,
     high: jax.Array,
-    brake_index: int | None,
+    brake_index: int | tuple[int, ...] | None,
 ) -> jax.Array:
-    """V = clip(U + E) (K, T, nu); sample ``brake_index`` (if any) is the all-zero sequence."""
+    """V = clip(U + E) (K, T, nu); sample ``brake_index`` (if any: one index, or a tuple of
+    them) is the all-zero sequence."""
     controls = jnp.clip(plan[None] + noise, low, high)
     if brake_index is not None:
-        controls = controls.at[brake_index].set(jnp.clip(jnp.zeros_like(plan), low, high))
+        # A tuple names rows, not one entry per axis.
+        rows = np.asarray(brake_index) if isinstance(brake_index, tuple) else brake_index
+        controls = controls.at[rows].set(jnp.clip(jnp.zeros_like(plan), low, high))
     return controls
 
 
