@@ -30,6 +30,7 @@ from mppi_gym.bench.reproduce import add_reproduce_command
 from mppi_gym.bench.soak import add_soak_command
 from mppi_gym.engines import ENGINE_CHOICES
 from mppi_gym.envs.registry import TASKS, task_spec
+from mppi_gym.planners import PLANNERS, planner_class, planner_settings_from_strings
 from mppi_gym.realtime.commands import (
     add_realtime_arguments,
     add_serve_command,
@@ -139,11 +140,25 @@ def _world_and_agent(args: argparse.Namespace) -> tuple[Any, Any]:
             rate = args.rate if args.rate is not None else 1.0 / task.control_dt
             settings, line = realtime_rollout_budget(engine, settings, rate)
             print(f"real time: {line}", file=sys.stderr)
-        agent = MPPIAgent(task, config, engine=engine, settings=settings)
+        name = getattr(args, "planner", "mppi")
+        rule = planner_settings_from_strings(name, getattr(args, "planner_setting", []))
+        cls = MPPIAgent if name == "mppi" else planner_class(name)
+        agent = cls(task, config, engine=engine, settings=settings, planner_settings=rule)
     except (TypeError, ValueError, ImportError) as err:
         env.close()
         raise SystemExit(f"error: {err}") from None
     return env, agent
+
+
+def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--planner NAME`` and ``--planner-setting KEY=VALUE``: which sampling planner plans."""
+    parser.add_argument("--planner", default="mppi", choices=list(PLANNERS),
+                        help="the sampling planner: mppi (the paper's), ps (predictive "
+                             "sampling), cem (cross-entropy), annealed (DIAL-MPC-style), "
+                             "risk (risk-aware MPPI over the randomized variants)")
+    parser.add_argument("--planner-setting", action="append", default=[], metavar="KEY=VALUE",
+                        help="a field of the planner's settings, e.g. elite_fraction=0.2 for "
+                             "cem (see mppi_gym.planners)")
 
 
 class _Episodes:
@@ -260,6 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a field of the task's PlannerSettings over its own, e.g. "
                           "substeps=1 (the planner's physics steps per control step) or "
                           "options.iterations=4 (one MjOption field of its model copies)")
+    add_planner_arguments(run)
     add_realtime_arguments(run)
     add_viewer_arguments(run)
     run.set_defaults(func=cmd_run)

@@ -184,8 +184,11 @@ def run_record(env_id: str, env_kwargs: dict[str, Any], agent: Any,
     summary and every episode (``mppi-gym run --json``); ``cost_weights``: the planner's
     task's weights, which the other settings do not show."""
     planner = agent.task.planner
+    rule = getattr(agent, "planner_settings", None)
     return results_record(
         env_id, results, env_kwargs=env_kwargs, engine=agent.engine_name,
+        planner={"name": getattr(type(agent), "name", type(agent).__name__),
+                 "settings": dataclasses.asdict(rule) if rule is not None else {}},
         cost_weights=dataclasses.asdict(agent.task.weights),
         engine_settings=dataclasses.asdict(agent.engine.settings),
         config=dataclasses.asdict(agent.config),

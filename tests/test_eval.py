@@ -397,7 +397,7 @@ def test_bad_input_is_one_line_before_any_episode(case, tmp_path, sb3_models, no
         "episodes": (["--episodes", "0"], "--episodes: must be >= 1"),
         "out": (["--out", str(blocker / "sub")], "is a file, not a directory"),
         "read-only out": (["--out", str(locked / "sub")], "is not writable"),
-        "mppi flags": (["--agent", "random", "--samples", "8"], "no agent is mppi"),
+        "mppi flags": (["--agent", "random", "--samples", "8"], "no agent is one (mppi, ps"),
     }[case]
     out = [] if case.endswith("out") else ["--out", str(tmp_path / "out")]
     assert run(["eval", ENV, *SHORT, *out, *args]) == 2

@@ -28,12 +28,15 @@ import gymnasium as gym
 import numpy as np
 
 from mppi_gym.agents.baselines import ALGORITHMS, METADATA_KEY, stats_path
+from mppi_gym.planners import PLANNERS, planner_class, planner_settings_from_strings
 
 __all__ = ["AGENT_KINDS", "AgentOptions", "AgentSpec", "LoadedAgent", "RandomPolicy",
            "load_agent", "parse_agent_spec", "parse_agent_specs", "sb3_algorithm"]
 
-AGENT_KINDS = ("mppi", "random", "sb3", "brax")
-SPEC_FORMS = "mppi, random, sb3:PATH, sb3:ALGO:PATH or brax:PATH"
+PLANNER_KINDS = tuple(PLANNERS)  # mppi, ps, cem, annealed, risk: sampling planners
+AGENT_KINDS = (*PLANNER_KINDS, "random", "sb3", "brax")
+SPEC_FORMS = (f"a planner ({', '.join(PLANNER_KINDS)}), random, sb3:PATH, sb3:ALGO:PATH or "
+              "brax:PATH")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +79,7 @@ def parse_agent_spec(text: str) -> AgentSpec:
     kind, sep, rest = text.partition(":")
     if kind not in AGENT_KINDS:
         raise ValueError(f"unknown agent kind {kind!r} in {text!r}; write it as {SPEC_FORMS}")
-    if kind in ("mppi", "random"):
+    if kind in (*PLANNER_KINDS, "random"):
         if sep:
             raise ValueError(f"agent {text!r}: {kind} takes no checkpoint; write it as {kind!r}")
         return AgentSpec(kind, text=text, label=kind)
@@ -127,6 +130,8 @@ class AgentOptions:
         engine: MPPI's rollout engine (``auto``, ``mujoco``, ``mjx``, ``warp``).
         num_samples, horizon: MPPI's K and T over the task's (None: the task's).
         engine_options: ``KEY=VALUE`` fields of the engine's settings over the task's.
+        planner_settings: ``PLANNER.KEY=VALUE`` fields of a planner's settings, e.g.
+            ``cem.elite_fraction=0.2``.
         seed: the run's seed: MPPI's noise and the random agent's draws.
     """
 
@@ -134,7 +139,22 @@ class AgentOptions:
     num_samples: int | None = None
     horizon: int | None = None
     engine_options: tuple[str, ...] = ()
+    planner_settings: tuple[str, ...] = ()
     seed: int = 0
+
+    def settings_of(self, planner: str) -> tuple[str, ...]:
+        """The ``KEY=VALUE`` items of :attr:`planner_settings` that name ``planner``; a
+        ValueError for an item that names no planner or an unknown one."""
+        mine = []
+        for item in self.planner_settings:
+            name, dot, rest = item.partition(".")
+            if not dot or name not in PLANNERS:
+                raise ValueError(f"planner setting {item!r} must be PLANNER.KEY=VALUE with "
+                                 f"PLANNER one of {', '.join(PLANNERS)}, e.g. "
+                                 "cem.elite_fraction=0.2")
+            if name == planner:
+                mine.append(rest)
+        return tuple(mine)
 
 
 class RandomPolicy:
@@ -278,14 +298,15 @@ def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
         "normalize_observations": ckpt.normalize_observations})
 
 
-def _load_mppi(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> LoadedAgent:
+def _load_planner(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> LoadedAgent:
     from mppi_gym.agents.mppi import MPPIAgent
     from mppi_gym.engines import engine_class, resolve_engine
     from mppi_gym.settings import replace_from_strings
 
     task = getattr(env.unwrapped, "task", None)
     if task is None:
-        raise ValueError(f"agent 'mppi' needs an mppi_gym world (with a task), got {env!r}")
+        raise ValueError(f"agent {spec.kind!r} needs an mppi_gym world (with a task), got "
+                         f"{env!r}")
     overrides: dict[str, Any] = {"seed": options.seed}
     if options.num_samples is not None:
         overrides["num_samples"] = options.num_samples
@@ -295,9 +316,12 @@ def _load_mppi(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> LoadedAg
     engine = resolve_engine(options.engine)
     engine_class(engine)  # ImportError where the engine's optional packages are missing
     settings = replace_from_strings(task.planner.engine(engine), list(options.engine_options))
-    agent = MPPIAgent(task, config, engine=engine, settings=settings)
+    rule = planner_settings_from_strings(spec.kind, options.settings_of(spec.kind))
+    cls = MPPIAgent if spec.kind == "mppi" else planner_class(spec.kind)
+    agent = cls(task, config, engine=engine, settings=settings, planner_settings=rule)
     engine_settings: Any = agent.engine.settings  # a frozen dataclass of that engine
     return LoadedAgent(spec, agent, {
+        "planner": {"name": spec.kind, "settings": dataclasses.asdict(rule)},
         "engine": agent.engine_name, "engine_settings": dataclasses.asdict(engine_settings),
         "config": dataclasses.asdict(agent.config),
         "planner_randomization": dataclasses.asdict(agent.randomization)})
@@ -312,8 +336,8 @@ def load_agent(spec: AgentSpec, env: gym.Env, options: AgentOptions | None = Non
         ImportError: the extra an agent needs is not installed (``rl``, ``brax``, ``gpu``).
     """
     options = options or AgentOptions()
-    if spec.kind == "mppi":
-        return _load_mppi(spec, env, options)
+    if spec.kind in PLANNER_KINDS:
+        return _load_planner(spec, env, options)
     if spec.kind == "random":
         return LoadedAgent(spec, RandomPolicy(env.action_space, options.seed),
                            {"seed": options.seed, "actions": "uniform over the action box"})

@@ -3,6 +3,7 @@
     mppi-gym eval mppi_gym/PointNav-v0 --agent mppi --episodes 20 --out runs/mppi
     mppi-gym eval mppi_gym/PointNav-v0 --agent sb3:ppo.zip --episodes 20 --video 2 --out runs/ppo
     mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,sb3:ppo.zip,random --out runs/cmp
+    mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,ps,cem --out runs/planners
 
 Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
 episodes ``seed, seed + 1, ...`` of the same world, with a recorder
@@ -89,13 +90,18 @@ def _options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--horizon", type=positive_int, default=None, help="MPPI's T (task default)")
     p.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
                    help="a field of MPPI's engine settings over the task's, e.g. nthread=1")
+    p.add_argument("--planner-setting", action="append", default=[],
+                   metavar="PLANNER.KEY=VALUE",
+                   help="a field of one planner agent's settings, e.g. "
+                        "cem.elite_fraction=0.2 (see mppi_gym.planners)")
     p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
                    help="passed to gym.make, e.g. goal_pose=2 (VALUE as a Python literal)")
 
 
 def add_eval_command(subparsers: Any) -> None:
     """Add ``eval`` and ``compare`` to the CLI's subparsers."""
-    forms = "mppi, random, sb3:PATH, sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH"
+    forms = ("a sampling planner (mppi, ps, cem, annealed, risk), random, sb3:PATH, "
+             "sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH")
     examples = "examples:\n" + __doc__.split("\n\n")[1]
     p = subparsers.add_parser(
         "eval", help="evaluate one agent: report, summary table, plots, videos",
@@ -221,13 +227,15 @@ def _world(args: argparse.Namespace) -> Any:
 
 def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     """The world and the agents; every mistake found here is ``SystemExit("error: ...")``."""
-    from mppi_gym.agents.loading import AgentOptions, load_agent
+    from mppi_gym.agents.loading import PLANNER_KINDS, AgentOptions, load_agent
     from mppi_gym.bench.eval_video import check_rendering, prepare_offscreen_gl, release_renderer
 
-    if not any(s.kind == "mppi" for s in args.agents) and (
-            args.samples is not None or args.horizon is not None or args.engine_option):
-        raise SystemExit("error: --samples, --horizon and --engine-option set MPPI, and no "
-                         "agent is mppi")
+    if not any(s.kind in PLANNER_KINDS for s in args.agents) and (
+            args.samples is not None or args.horizon is not None or args.engine_option
+            or args.planner_setting):
+        raise SystemExit("error: --samples, --horizon, --engine-option and --planner-setting "
+                         "set a sampling planner, and no agent is one "
+                         f"({', '.join(PLANNER_KINDS)})")
     _check_extras(bool(args.video))
     if args.video:
         try:
@@ -236,7 +244,8 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
             raise SystemExit(f"error: {err}") from None
     env = _world(args)
     options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
-                           engine_options=tuple(args.engine_option), seed=args.seed)
+                           engine_options=tuple(args.engine_option),
+                           planner_settings=tuple(args.planner_setting), seed=args.seed)
     agents: list[Any] = []
     try:
         if args.video:
