@@ -144,10 +144,12 @@ def test_point_nav_pays_the_clearance_term_from_the_robots_gap_to_the_obstacles(
     env.close()
 
 
-def _restart_at(env, qpos, goal):
-    """Put the world at ``qpos`` (at rest) and restart metrics and reward from there."""
+def _restart_at(env, qpos, goal, qvel=None):
+    """Put the world at ``qpos`` (at rest, or moving with ``qvel``) and restart metrics and
+    reward from there."""
     world = env.unwrapped
-    world.set_state(np.asarray(qpos, dtype=float), np.zeros(world.model.nv))
+    qvel = np.zeros(world.model.nv) if qvel is None else np.asarray(qvel, dtype=float)
+    world.set_state(np.asarray(qpos, dtype=float), qvel)
     return world.set_goal(goal)
 
 
@@ -333,14 +335,17 @@ def test_mobile_push_shaped_reward_telescopes_and_pays_contact_and_success(env_i
                                         [rng.uniform(-1.0, 1.0, world.task.nu)
                                          for _ in range(30)])
     assert sums["approach"] != 0 and sums["height"] == 0 and sums["contact"] == 0
-    # The box (the world's draw of its size) pressed 2 mm into obstacle0's lower face: one
-    # contact step, -w_contact.
+    # The box (the world's draw of its size) pressed 2 mm into obstacle0's lower face and
+    # moving into it, so that it still touches it at the state the step reaches: one contact
+    # step, -w_contact.
     obstacle, box = world.task.obstacles[0], world.model.joint("object").qposadr[0]
     half = world.model.geom("object").size[1]
     qpos = world.data.qpos.copy()
     qpos[box:box + 2] = obstacle.pos[0], obstacle.pos[1] - obstacle.half[1] - half + 0.002
     qpos[box + 3:box + 7] = [1.0, 0.0, 0.0, 0.0]
-    _restart_at(env, qpos, goal)
+    qvel = np.zeros(world.model.nv)
+    qvel[world.model.joint("object").dofadr[0] + 1] = 0.5  # +y: into the obstacle
+    _restart_at(env, qpos, goal, qvel)
     info = env.step(np.zeros(world.task.nu))[4]
     assert info["contact_count"] == 1 and _shaped(info)["contact"] == -w.contact == -1.0
     # The box on the goal at rest, the robot behind it: success, the bonus, phi = 0.
