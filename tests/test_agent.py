@@ -14,8 +14,9 @@ from conftest import PUSHER_XML
 
 import mppi_gym
 from mppi_gym.agents import MPPIAgent, MPPIConfig
-from mppi_gym.agents.mppi import discounted_cost, importance_weights, jit_update, time_shift
 from mppi_gym.engines import State
+from mppi_gym.planners.formulas import discounted_cost, importance_weights, time_shift
+from mppi_gym.planners.jit import jit_update
 from mppi_gym.settings import MujocoSettings, PlannerSettings, WarpSettings
 from mppi_gym.tasks import Task
 

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from mppi_gym.agents import MPPIAgent, MPPIConfig
-from mppi_gym.agents.formulas import rollout_diverged
 from mppi_gym.engines import State
 from mppi_gym.engines.mujoco import MujocoEngine
+from mppi_gym.planners.formulas import rollout_diverged
 from mppi_gym.settings import MujocoSettings, WarpSettings
 from mppi_gym.tasks import Task
 

@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mppi_gym.agents import mppi
 from mppi_gym.agents.sampling import halton_normal, halton_splines, sample_noise
+from mppi_gym.planners import formulas as mppi
 
 
 def test_discounted_cost_matches_hand_sum():

@@ -17,23 +17,13 @@ The planner lives in :mod:`mppi_gym.planners` (:class:`~mppi_gym.planners.MPPI` 
 from __future__ import annotations
 
 from mppi_gym.planners.base import planner_variants
-from mppi_gym.planners.formulas import (
-    discounted_cost,
-    effective_sample_size,
-    importance_weights,
-    perturb,
-    rollout_diverged,
-    time_shift,
-    update_beta,
-)
-from mppi_gym.planners.jit import jit_update
 from mppi_gym.planners.mppi import MPPI
 from mppi_gym.planners.plan import PlanDiagnostics, WarmStart
 from mppi_gym.settings import MPPIConfig
 
-__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "discounted_cost",
-           "effective_sample_size", "importance_weights", "jit_update", "perturb",
-           "planner_variants", "rollout_diverged", "time_shift", "update_beta"]
+# The formulas and the jitted update are mppi_gym.planners' (formulas, jit); agents.formulas
+# keeps their old import path.
+__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "planner_variants"]
 
 
 class MPPIAgent(MPPI):

@@ -63,7 +63,7 @@ class Trajectory:
         diverged: (K,) bool, rollouts the engine saw go unstable (MuJoCo C resets a simulation
             whose state or acceleration blows up, after which its state looks calm); None where
             the engine does not flag them. The agent also treats a non-finite or huge state as
-            diverged (:func:`mppi_gym.agents.formulas.rollout_diverged`).
+            diverged (:func:`mppi_gym.planners.formulas.rollout_diverged`).
         rolled: (K,) bool, False for samples a time budget left out (their rows hold stale
             states: the agent gives them weight zero); None: all K were rolled out.
     """
