@@ -147,7 +147,7 @@ def test_bad_engine_option_fails_at_parse_time_with_the_valid_fields(tmp_path, c
         (["--engine-option", "bullet.x=1"], "unknown engine 'bullet'"),
         (["--engine-option", "nconmax=16"], "is not ENGINE.KEY=VALUE"),
         (["--variant", "levels"], "is not NAME:ENGINE.KEY=VALUE"),
-        (["--variant", "mixed:warp.fused_tree=0,mujoco.nthread=2"], "one variant sets one"),
+        (["--variant", "mixed:warp.iterations=5,mujoco.nthread=2"], "one variant sets one"),
         (["--ks", "4,x"], "comma-separated integers"),
         (["--ks", "0"], "every K must be an integer >= 1"),
         (["--engines", "mujoco,bullet"], "unknown engines ['bullet']"),
@@ -165,24 +165,24 @@ def test_bad_options_fail_at_parse_time(tmp_path, capsys, argv, message):
 def test_variants_add_rows_over_the_engine_options():
     from mppi_gym.bench.commands import engine_variants, variant_spec
 
-    spec = variant_spec("levels:warp.fused_tree=0,warp.iterations=5")
-    assert spec == ("levels", "warp", ("fused_tree=0", "iterations=5"))
+    spec = variant_spec("allsensors:warp.skip_unrecorded_sensors=0,warp.iterations=5")
+    assert spec == ("allsensors", "warp", ("skip_unrecorded_sensors=0", "iterations=5"))
     assert variant_spec("warp[16:64]:warp.nconmax=16,warp.njmax=64") == (
         "warp[16:64]", "warp", ("nconmax=16", "njmax=64"))
     assert variant_spec("gpu1:warp.device=cuda:1") == ("gpu1", "warp", ("device=cuda:1",))
     pytest.importorskip("mujoco_warp", reason="the rows below need the warp engine installed")
     rows, reference = engine_variants(
         ["mujoco", "warp"], [("warp", "device=cpu"), ("mujoco", "nthread=2")], [spec])
-    assert [v.label for v in rows] == ["mujoco", "warp", "levels"]
+    assert [v.label for v in rows] == ["mujoco", "warp", "allsensors"]
     levels = rows[2].settings()
-    assert levels == WarpSettings(device="cpu", fused_tree=False, iterations=5)
+    assert levels == WarpSettings(device="cpu", skip_unrecorded_sensors=False, iterations=5)
     assert rows[1].settings() == WarpSettings(device="cpu")
     assert reference.settings() == MujocoSettings(nthread=2)
     # Over a task's own settings (the agent benchmark): the options win, the rest is kept.
     assert rows[2].settings(WarpSettings(iterations=4, nconmax=16)) == WarpSettings(
-        device="cpu", fused_tree=False, iterations=5, nconmax=16)
+        device="cpu", skip_unrecorded_sensors=False, iterations=5, nconmax=16)
     with pytest.raises(SystemExit, match="name 'warp' is taken"):
-        engine_variants(["warp"], [], [("warp", "warp", ("fused_tree=0",))])
+        engine_variants(["warp"], [], [("warp", "warp", ("skip_unrecorded_sensors=0",))])
     with pytest.raises(SystemExit, match="given for warp, which no row runs"):
         engine_variants(["mujoco"], [("warp", "device=cpu")], [])
     with pytest.raises(ValueError, match="has no field 'nope'"):
@@ -377,3 +377,29 @@ def test_a_failing_engine_costs_only_its_own_row(tmp_path):
     assert warp["engine"] == "warp" and "cuda:0" in warp["error"] and warp["traceback"]
     assert "error" not in mujoco_row and mujoco_row["median_ms"] > 0
     assert code == 1
+
+
+def test_latency_table_rows_and_markdown(tmp_path, capsys):
+    """bench --table: one row per task x engine x K with act, rollout and floor, and a
+    LATENCY.md beside the JSON that lists it."""
+    path = tmp_path / "latency" / "cpu.json"
+    path.parent.mkdir()
+    argv = ["bench", "--table", "--engines", "mujoco", "--ks", "4,8", "--agent",
+            "mppi_gym/PointNav-v0", "--table-seconds", "0.01", "--warmup", "1",
+            "--engine-option", "mujoco.nthread=2", "--json", str(path)]
+    assert main(argv) == 0
+    doc = json.loads(path.read_text())
+    rows = doc["latency"]
+    assert [(r["env_id"], r["engine"], r["K"]) for r in rows] == [
+        ("mppi_gym/PointNav-v0", "mujoco", 4), ("mppi_gym/PointNav-v0", "mujoco", 8)]
+    for row in rows:
+        assert row["physics_steps"] == row["T"] * row["substeps"] + 1 and row["nthread"] == 2
+        for timing in ("act", "rollout", "floor"):
+            assert row[timing]["n"] >= 10  # the minimum number of calls
+            assert 0 < row[timing]["median_ms"] <= row[timing]["p99_ms"]
+        assert row["act_over_floor"] == row["act"]["median_ms"] / row["floor"]["median_ms"]
+    table = (path.parent / "LATENCY.md").read_text()
+    assert table.count("| PointNav-v0 | mujoco |") == 2 and "[cpu.json](cpu.json)" in table
+    import mujoco
+
+    assert f"mujoco {mujoco.__version__}" in table  # the versions column

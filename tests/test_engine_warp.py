@@ -37,7 +37,7 @@ from mppi_gym.engines.warp import (
     _mjw,
     contact_buffer_sizes,
 )
-from mppi_gym.settings import MujocoSettings, WarpSettings
+from mppi_gym.settings import MujocoSettings, WarpSettings, replace_from_strings
 
 CPU = WarpSettings(device="cpu")
 
@@ -279,8 +279,10 @@ def test_solver_settings_reach_the_engine_copies_only(engines):
         WarpSettings(device="cpu", iterations=0)
     with pytest.raises(TypeError, match=re.escape("graph_conditional must be bool | None")):
         WarpSettings(device="cpu", graph_conditional="no")  # type: ignore[arg-type]
-    with pytest.raises(TypeError, match="fused_tree must be bool, got 'yes'"):
-        WarpSettings(device="cpu", fused_tree="yes")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="skip_unrecorded_sensors must be bool, got 'yes'"):
+        WarpSettings(device="cpu", skip_unrecorded_sensors="yes")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="fused_tree"):  # retired: MuJoCo Warp fuses them itself
+        replace_from_strings(WarpSettings(), ["fused_tree=0"])
 
 
 def test_mesh_size_variants_are_refused_with_a_reason():
@@ -393,7 +395,6 @@ def test_horizon_replays_as_a_captured_graph():
     wp = pytest.importorskip("warp")
     mjw = pytest.importorskip("mujoco_warp")
     from mppi_gym.engines.warp.horizon import Horizon
-    from mppi_gym.engines.warp.tree import FusedTreeStep
 
     model = _variants()[0]
     cpu = wp.get_device("cpu")
@@ -401,7 +402,7 @@ def test_horizon_replays_as_a_captured_graph():
         m = mjw.put_model(model)
         nconmax, njmax = contact_buffer_sizes(model, m)  # the engines' sizes: kernels cached
         d = mjw.make_data(model, nworld=K, nconmax=nconmax, njmax=njmax)
-        horizon = Horizon(m, d, FusedTreeStep(m, d), T, SUBSTEPS, True, cpu)
+        horizon = Horizon(m, d, mjw.step, T, SUBSTEPS, True, cpu)
 
     def rollout(state: State, controls: np.ndarray, graph=None) -> np.ndarray:
         horizon.state_host_np[:] = np.concatenate([state.qpos, state.qvel])
@@ -438,25 +439,25 @@ def _fake_modules(drop: str | None = None) -> dict[str, types.SimpleNamespace]:
     return fakes
 
 
-def test_adapter_accepts_any_317_patch_release():
-    _mjw.check_mujoco_warp("3.17.0", _fake_modules())
-    _mjw.check_mujoco_warp("3.17.4", _fake_modules())
+def test_adapter_accepts_any_42_patch_release():
+    _mjw.check_mujoco_warp("4.2.0", _fake_modules())
+    _mjw.check_mujoco_warp("4.2.3", _fake_modules())
 
 
 def test_adapter_names_the_version_it_found():
     with pytest.raises(_mjw.MujocoWarpVersionError) as info:
-        _mjw.check_mujoco_warp("3.18.1", _fake_modules())
+        _mjw.check_mujoco_warp("3.17.0", _fake_modules())
     message = str(info.value)
-    assert "found mujoco-warp 3.18.1" in message
-    assert "pip install 'mujoco-warp>=3.17,<3.18'" in message
+    assert "found mujoco-warp 3.17.0" in message
+    assert "pip install 'mujoco-warp>=4.2,<4.3'" in message
 
 
 def test_adapter_names_exactly_the_missing_internals():
     with pytest.raises(_mjw.MujocoWarpVersionError) as info:
-        _mjw.check_mujoco_warp("3.17.0", _fake_modules(drop="smooth._cdof"))
+        _mjw.check_mujoco_warp("4.2.0", _fake_modules(drop="warp_util.mark_batched"))
     message = str(info.value)
-    assert "lacks 1 of them: mujoco_warp._src.smooth._cdof." in message
-    assert "mujoco-warp>=3.17,<3.18" in message
+    assert "lacks 1 of them: mujoco_warp._src.warp_util.mark_batched." in message
+    assert "mujoco-warp>=4.2,<4.3" in message
     # A module that could not be imported at all: every name of it is missing.
     modules = _fake_modules()
     del modules["warp_util"]

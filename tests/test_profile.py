@@ -17,17 +17,19 @@ def test_profile_writes_every_variant_and_the_acts_stages(tmp_path, capsys):
     path = tmp_path / "profile.json"
     assert main(["profile", "--env", "mppi_gym/PointNav-v0", "--k", "4", "--repeats", "2",
                  "--warm-steps", "1", "--engine-option", "device=cpu",
-                 "--variant", "levels:fused_tree=0", "--agent", "--json", str(path)]) == 0
+                 "--variant", "allsensors:skip_unrecorded_sensors=0", "--agent",
+                 "--json", str(path)]) == 0
     doc = json.loads(path.read_text())
     assert doc["command"].startswith("mppi-gym profile") and doc["machine"]["cores"] >= 1
-    assert set(doc["variants"]) == {"base", "levels"}
-    base, levels = doc["variants"]["base"], doc["variants"]["levels"]
-    assert base["settings"]["fused_tree"] and not levels["settings"]["fused_tree"]
+    assert set(doc["variants"]) == {"base", "allsensors"}
+    base, levels = doc["variants"]["base"], doc["variants"]["allsensors"]
+    assert (base["settings"]["skip_unrecorded_sensors"]
+            and not levels["settings"]["skip_unrecorded_sensors"])
     assert base["settings"]["device"] == "cpu" and not base["cuda_graph"]
     for row in (base, levels):
         assert set(row["rollout_stages_ms"]) == set(WarpEngine.STAGES)
         assert row["rollout_ms"] > 0 and row["graph_replay_ms"] > 0
-    for name in ("base", "levels"):
+    for name in ("base", "allsensors"):
         act = doc["agent_ms"][name]
         assert {"act", "rollout", "update", "host", "launch"} <= set(act)
         assert act["act"] >= act["rollout"]

@@ -26,7 +26,7 @@ examples:
   mppi-gym bench --json benchmarks/engines.json
   mppi-gym bench --engines mujoco,warp --engine-option warp.device=cpu --ks 8 --repeats 3 \\
       --json /tmp/b.json
-  mppi-gym bench --engines warp --variant levels:warp.fused_tree=0 --ks 1024 --json b.json
+  mppi-gym bench --engines warp --variant it5:warp.iterations=5 --ks 1024 --json b.json
   mppi-gym bench --model scene.xml --agent mppi_gym/PointNav-v0 --json b.json
 """
 
@@ -115,7 +115,7 @@ def engine_option(text: str) -> tuple[str, str]:
 
 
 def variant_spec(text: str) -> tuple[str, str, tuple[str, ...]]:
-    """``levels:warp.fused_tree=0,warp.iterations=5`` -> ("levels", "warp", (items...)).
+    """``it5:warp.iterations=5,warp.nconmax=16`` -> ("it5", "warp", (items...)).
 
     The name ends at the last ``:`` before the first ``=``, so names like ``warp[16:64]`` and
     values like ``cuda:0`` both work.
@@ -125,7 +125,7 @@ def variant_spec(text: str) -> tuple[str, str, tuple[str, ...]]:
     name, rest = text[:max(cut, 0)].strip(), text[cut + 1:]
     if cut < 0 or not name or not rest.strip():
         raise argparse.ArgumentTypeError(
-            f"{text!r} is not NAME:ENGINE.KEY=VALUE,..., e.g. levels:warp.fused_tree=0")
+            f"{text!r} is not NAME:ENGINE.KEY=VALUE,..., e.g. it5:warp.iterations=5")
     parsed = [engine_option(item) for item in rest.split(",") if item.strip()]
     engines = {engine for engine, _ in parsed}
     if len(engines) != 1:
@@ -160,7 +160,7 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--variant", action="append", default=[], type=variant_spec,
                    metavar="NAME:ENGINE.KEY=VALUE,...",
                    help="also time ENGINE with these fields (over its --engine-option ones), "
-                        "its rows named NAME, e.g. levels:warp.fused_tree=0")
+                        "its rows named NAME, e.g. it5:warp.iterations=5")
     p.add_argument("--model", action="append", default=[], type=Path, metavar="FILE",
                    help="also bench this MJCF file (from its first keyframe, at rest)")
     p.add_argument("--horizon", type=positive_int, default=PUSH_HORIZON,
@@ -182,6 +182,13 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
                    help="skip the equivalence checks against the mujoco engine")
     p.add_argument("--agent", action="append", default=[], type=env_id_arg, metavar="ENV_ID",
                    help="also time MPPIAgent.act on this registered task")
+    p.add_argument("--table", action="store_true",
+                   help="the latency table instead: for every --agent task (default: all "
+                        "registered) x engine x K, act, the bare rollout and their floor, "
+                        "median and p99; also rewrites LATENCY.md beside --json")
+    p.add_argument("--table-seconds", type=float, default=10.0, metavar="S",
+                   help="--table: each timing runs 10 calls, then more until S seconds or "
+                        "200 calls (default 10)")
     p.add_argument("--agent-horizon", type=positive_int, default=None,
                    help="T for --agent (default: the task's)")
     p.set_defaults(func=cmd_bench)
@@ -239,6 +246,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if engines is None:
         engines = available_engines() if gpu_present() else ["mujoco"]
     variants, reference = engine_variants(engines, args.engine_option, args.variant)
+    if args.table:
+        return _latency_table(args, variants)
     try:
         scenes = [] if args.no_push else [push_scene(args.push_variants, args.seed, args.cone)]
         scenes += [file_scene(path, args.horizon, args.substeps) for path in args.model]
@@ -278,4 +287,29 @@ def cmd_bench(args: argparse.Namespace) -> int:
     print(f"wrote {args.json}")
     rows = report.doc["rollout"] + report.doc["agent"]
     failed = [r for r in rows if "error" in r or not r.get("check", {"passed": True})["passed"]]
+    return 1 if failed else 0
+
+
+def _latency_table(args: argparse.Namespace, variants: list[EngineVariant]) -> int:
+    """``bench --table``: the latency rows into ``--json``, then LATENCY.md beside it."""
+    from mppi_gym.bench.latency import TimingBudget, latency_row, row_line, write_markdown
+    from mppi_gym.bench.report import IncrementalReport
+    from mppi_gym.envs.registry import TASKS
+
+    env_ids = args.agent or [spec.id for spec in TASKS]
+    budget = TimingBudget(seconds=args.table_seconds, warmup=args.warmup)
+    argv = getattr(args, "argv", None)
+    command = "mppi-gym " + shlex.join(argv if argv is not None else sys.argv[1:])
+    report = IncrementalReport(args.json, {"latency": [], "note": (
+        "act: MPPIAgent.act; rollout: the agent's engine alone; floor: raw mujoco.rollout of "
+        "the same variants on the same threads, or a plain MuJoCo Warp graph")}, command)
+    failed = 0
+    for env_id in env_ids:
+        for k in args.ks:
+            for variant in variants:
+                row = latency_row(env_id, variant, k, budget, seed=args.seed)
+                report.add("latency", row)
+                failed += "error" in row
+                print(row_line(row), flush=True)
+    print(f"wrote {args.json} and {write_markdown(Path(args.json).parent)}")
     return 1 if failed else 0

@@ -82,20 +82,15 @@ def stage_functions(engine: Any) -> dict[str, Callable[[], None]]:
     """One physics step of ``engine``'s worlds, stage by stage, with its own step function."""
     import mujoco_warp as mjw
 
-    from mppi_gym.engines.warp.tree import FusedTreeStep
-
     m, d = engine.warp_model, engine.warp_data
     step = engine.step_function
-    fused = step if isinstance(step, FusedTreeStep) else None
     integrators = {int(mjw.IntegratorType.EULER): mjw.euler,
                    int(mjw.IntegratorType.IMPLICITFAST): mjw.implicit,
                    int(mjw.IntegratorType.IMPLICIT): mjw.implicit}
-    position = fused.fwd_position if fused else mjw.fwd_position
-    velocity = fused.fwd_velocity if fused else mjw.fwd_velocity
     stages: dict[str, Callable[[], None]] = {
-        "fwd_position": lambda: position(m, d, factorize=False),
+        "fwd_position": lambda: mjw.fwd_position(m, d, factorize=False),
         "sensor_pos": lambda: mjw.sensor_pos(m, d),
-        "fwd_velocity": lambda: velocity(m, d),
+        "fwd_velocity": lambda: mjw.fwd_velocity(m, d),
         "sensor_vel": lambda: mjw.sensor_vel(m, d),
         "fwd_actuation": lambda: mjw.fwd_actuation(m, d),
         "fwd_acceleration": lambda: mjw.fwd_acceleration(m, d, factorize=True),
@@ -274,7 +269,7 @@ def add_profile_command(subparsers: Any) -> None:
     p.add_argument("--variant", action="append", default=[], type=_variant,
                    metavar="NAME:KEY=VALUE,...",
                    help="also profile the engine with these WarpSettings fields, e.g. "
-                        "levels:fused_tree=0")
+                        "allsensors:skip_unrecorded_sensors=0")
     p.add_argument("--no-sections", dest="sections", action="store_false",
                    help="skip the stage graphs and the kernel timing of the base variant")
     p.add_argument("--agent", action="store_true", help="also time MPPIAgent.act by stage")

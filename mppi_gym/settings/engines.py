@@ -73,12 +73,10 @@ class WarpSettings:
             converged; False always runs ``iterations`` iterations (with thousands of worlds one
             nearly always needs the most, so a small fixed count is often faster); None: MuJoCo
             Warp's choice.
-        fused_tree: run each of the physics step's three backward passes over the kinematic
-            tree (subtree centres of mass, composite inertia, RNE forces) as one kernel launch
-            instead of one per tree level; the same sums (``mppi_gym.engines.warp.tree``).
-        skip_unrecorded_sensors: physics steps whose sensors are not recorded (all but the last
-            substep of a control step) skip the sensor stages. Sensors do not feed back into the
-            dynamics; models with sensor histories or plugins always run them.
+        skip_unrecorded_sensors: physics steps whose sensors are not recorded (all but the first
+            substep of each control step after the first) skip the sensor stages. Sensors do
+            not feed back into the dynamics; models with sensor histories or plugins always
+            run them.
     """
 
     device: str | None = None
@@ -87,7 +85,6 @@ class WarpSettings:
     iterations: int | None = None
     ls_iterations: int | None = None
     graph_conditional: bool | None = None
-    fused_tree: bool = True
     skip_unrecorded_sensors: bool = True
 
     def __post_init__(self) -> None:

@@ -75,7 +75,9 @@
              num="1"/>
   </sensor>
   <keyframe>
-    <!-- stick upright 3 cm behind the box, the box resting on the table -->
-    <key name="start" qpos="0 0.7589 0 1.6068 0 0.818 0  0.55 0 0.43 1 0 0 0"/>
+    <!-- stick upright 3 cm behind the box, the box resting on the table, 0.1 mm into it as a
+         settled box is: at exactly 0 the contact is a float32 coin toss (MuJoCo Warp 4.2 drops
+         it, MuJoCo C keeps it) and the engines part ways in the first step -->
+    <key name="start" qpos="0 0.7589 0 1.6068 0 0.818 0  0.55 0 0.4299 1 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -7,7 +7,6 @@ Modules:
     sizing: :func:`contact_buffer_sizes`, contact and constraint buffers that hold every contact.
     diagnostics: :class:`BufferUsage`, :class:`WarpOverflowError` and what an overflow message says.
     kernels: the engine's own kernels (start state in, each control step's outputs out).
-    tree: :class:`~.tree.FusedTreeStep`, MuJoCo Warp's step with fused backward tree passes.
     _mjw: the only importer of MuJoCo Warp internals; checks the installed version at import.
 
 Needs the gpu extra (warp-lang, mujoco-warp); without it, importing this package raises an

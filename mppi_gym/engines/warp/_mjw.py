@@ -1,12 +1,13 @@
 """The one module that reaches into MuJoCo Warp's internals (``mujoco_warp._src``).
 
 Everything else in the warp engine uses MuJoCo Warp's public API (``mujoco_warp.step``,
-``put_model``, ``OverflowType``, ...). What the public API lacks is bound here under plain names:
-the kernels and stage helpers the fused step (:mod:`.tree`) composes in MuJoCo Warp's own order,
-and the function that marks per-world model arrays as batched. They are internals of the version
-this code was written against (mujoco-warp 3.17), so at import this module checks the installed
-version and that every name exists, and raises :class:`MujocoWarpVersionError` naming the version
-found, each missing name and the version to install, instead of failing somewhere mid-rollout.
+``put_model``, ``make_data``, ``OverflowType``, ...). The public API lacks one thing this package
+needs: marking the per-world model arrays that :func:`~.batching.put_batched` makes itself (an
+``opt`` field that varies between variants) as batched, as ``put_model`` marks its own. That
+function is an internal of the version this code was written against (mujoco-warp 4.2), so at
+import this module checks the installed version and that the name exists, and raises
+:class:`MujocoWarpVersionError` naming the version found, each missing name and the version to
+install, instead of failing somewhere mid-rollout.
 """
 
 from __future__ import annotations
@@ -25,24 +26,13 @@ __all__ = [
     "MujocoWarpVersionError",
     "check_mujoco_warp",
     "missing_names",
-    "smooth_tree_functions",
 ]
 
-SUPPORTED_VERSION = "3.17"  # major.minor; any 3.17.x patch release
-_PIN = "mujoco-warp>=3.17,<3.18"
+SUPPORTED_VERSION = "4.2"  # major.minor; any 4.2.x patch release
+_PIN = "mujoco-warp>=4.2,<4.3"
 
 # module of mujoco_warp._src -> the names of it this package uses.
 PRIVATE_NAMES: dict[str, tuple[str, ...]] = {
-    "smooth": (
-        # The stages of com_pos, crb and rne around their backward passes (see .tree).
-        "_subtree_com_init", "_subtree_div", "_cinert", "_cdof", "_M",
-        "_rne_cacc_world", "_rne_cacc_forward", "_rne_cfrc", "_qfrc_bias",
-        # Stage functions the public API does not export.
-        "tendon_armature", "tendon_bias",
-        # What the fused step replaces; read only, to show that it stays MuJoCo Warp's own.
-        "com_pos", "crb", "_rne_cfrc_backward", "rne", "rne_postconstraint",
-    ),
-    "forward": ("_actuator_velocity", "_tendon_velocity", "check_discrete"),
     # Marks per-world (batched) model arrays, as put_model does for the arrays it makes.
     "warp_util": ("mark_batched",),
 }
@@ -67,12 +57,12 @@ def missing_names(modules: Mapping[str, Any]) -> list[str]:
 
 
 def check_mujoco_warp(version: str, modules: Mapping[str, Any]) -> None:
-    """Raise :class:`MujocoWarpVersionError` unless ``version`` is 3.17.x and ``modules`` has
+    """Raise :class:`MujocoWarpVersionError` unless ``version`` is 4.2.x and ``modules`` has
     every name this package uses.
 
     Args:
         version: the installed mujoco-warp version (``mujoco_warp.__version__``).
-        modules: ``mujoco_warp._src`` modules by short name (``"smooth"``, ...); a module that
+        modules: ``mujoco_warp._src`` modules by short name (``"warp_util"``, ...); a module that
             could not be imported is left out, and all its names count as missing.
     """
     missing = missing_names(modules)
@@ -103,32 +93,5 @@ def _import_private() -> dict[str, Any]:
 
 _modules = _import_private()
 check_mujoco_warp(mjw.__version__, _modules)
-_smooth, _forward, _warp_util = _modules["smooth"], _modules["forward"], _modules["warp_util"]
 
-# Kernels (launched with MuJoCo Warp's own argument lists; see .tree).
-subtree_com_init_kernel: Any = _smooth._subtree_com_init
-subtree_div_kernel: Any = _smooth._subtree_div
-cinert_kernel: Any = _smooth._cinert
-cdof_kernel: Any = _smooth._cdof
-mass_matrix_kernel: Any = _smooth._M
-qfrc_bias_kernel: Any = _smooth._qfrc_bias
-actuator_velocity_kernel: Any = _forward._actuator_velocity
-tendon_velocity_kernel: Any = _forward._tendon_velocity
-
-# Stage functions, each ``f(m, d)`` unless noted.
-rne_cacc_world: Callable[[Any, Any], None] = _smooth._rne_cacc_world
-rne_cacc_forward: Callable[..., None] = _smooth._rne_cacc_forward  # (m, d, flg_acc=False)
-rne_cfrc: Callable[..., None] = _smooth._rne_cfrc  # (m, d, flg_cfrc_ext=False)
-tendon_armature: Callable[[Any, Any], None] = _smooth.tendon_armature
-tendon_bias: Callable[[Any, Any, Any], None] = _smooth.tendon_bias  # (m, d, qfrc)
-check_discrete: Callable[[Any], None] = _forward.check_discrete  # (m): raises on bad options
-mark_batched: Callable[[Any], None] = _warp_util.mark_batched  # (model): marks in place
-
-
-def smooth_tree_functions() -> dict[str, Any]:
-    """The functions MuJoCo Warp's ``smooth`` module holds now for its tree passes.
-
-    The fused step calls its own passes and never rebinds these: compare two snapshots to check.
-    """
-    return {name: getattr(_smooth, name)
-            for name in ("com_pos", "crb", "_rne_cfrc_backward", "rne", "rne_postconstraint")}
+mark_batched: Callable[[Any], None] = _modules["warp_util"].mark_batched  # (model): in place

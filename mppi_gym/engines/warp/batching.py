@@ -43,6 +43,10 @@ _NEUTRAL_DISABLE = int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE | mujoco.mjtDisableB
 # worlds. dof_length follows body sizes, so size randomization changes it; without sleeping,
 # variant 0's value is as good as any.
 _SLEEP_ONLY_FIELDS = frozenset({"dof_length"})
+# Fields MuJoCo Warp reads only in its SDF narrowphase (models with SDF geoms) and shares between
+# all worlds. bvh_aabb (the static bounding boxes of each body's geoms) follows geom sizes; with
+# no SDF geom, variant 0's value is never read.
+_SDF_ONLY_FIELDS = frozenset({"bvh_aabb"})
 
 
 def engine_copies(variants: Sequence[mujoco.MjModel], iterations: int | None,
@@ -132,8 +136,9 @@ def varying_fields(cpu_models: Sequence[Any]) -> dict[str, np.ndarray]:
     first = list(_fields(cpu_models[0]))
     others = [list(_fields(h)) for h in cpu_models[1:]]
     sleeping = bool(cpu_models[0].opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP))
+    sdf = bool(cpu_models[0].has_sdf_geom)
     for i, (path, value, spec) in enumerate(first):
-        if path in _SLEEP_ONLY_FIELDS and not sleeping:
+        if (path in _SLEEP_ONLY_FIELDS and not sleeping) or (path in _SDF_ONLY_FIELDS and not sdf):
             continue
         differs = [j + 1 for j, o in enumerate(others) if not _same(value, o[i][1])]
         if not differs:
@@ -248,12 +253,12 @@ def write_static_geom_poses(data: Any, variants: Sequence[mujoco.MjModel]) -> No
     would collide with variant 0's static obstacles, and edits could not move them. Dynamic
     geoms are overwritten by the kinematics of every step, so all rows may go.
     """
-    pos, mat = [], []
+    pos, quat = [], []
     for m in variants:
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
         pos.append(d.geom_xpos.copy())
-        mat.append(d.geom_xmat.reshape(m.ngeom, 3, 3).copy())
+        quat.append(d.geom_xquat.copy())  # (ngeom, 4), w first: MuJoCo Warp's order too
     index = np.arange(data.nworld) % len(variants)
     data.geom_xpos.assign(np.stack(pos)[index].astype(np.float32))  # (K, ngeom, 3)
-    data.geom_xmat.assign(np.stack(mat)[index].astype(np.float32))  # (K, ngeom, 3, 3)
+    data.geom_xquat.assign(np.stack(quat)[index].astype(np.float32))  # (K, ngeom, 4)

@@ -1,8 +1,8 @@
 """The ``warp`` engine: K rollouts as K worlds of one MuJoCo Warp Data, the horizon as one graph.
 
 :class:`WarpEngine` puts its model variants on the device as one batched model
-(:mod:`.batching`), sizes MuJoCo Warp's buffers (:mod:`.sizing`), steps with MuJoCo Warp's step
-or the fused one (:mod:`.tree`) and runs the rollout's device work through a
+(:mod:`.batching`), sizes MuJoCo Warp's buffers (:mod:`.sizing`), steps with MuJoCo Warp's own step
+and runs the rollout's device work through a
 :class:`~.horizon.Horizon` (on CUDA: one captured graph per rollout).
 
 The recorded buffers reach JAX through DLPack without a copy, so the cost runs on the same device.
@@ -34,7 +34,6 @@ from mppi_gym.engines.warp.diagnostics import (
 )
 from mppi_gym.engines.warp.horizon import Horizon
 from mppi_gym.engines.warp.sizing import contact_buffer_sizes, data_bytes_per_world
-from mppi_gym.engines.warp.tree import FusedTreeStep, check_fused_tree_supported
 from mppi_gym.settings import WarpSettings
 
 __all__ = ["StageTimer", "WarpEngine"]
@@ -69,8 +68,7 @@ class WarpEngine(Engine):
 
     Raises:
         ValueError: Warp has no such device; variants differ in a field MuJoCo Warp shares
-            between worlds (meshes, the tree); ``fused_tree=True`` with a model the fused step
-            does not cover (the message says why).
+            between worlds (meshes, the tree).
 
     :meth:`rollout` is the public stages in this order, each of which may also be called on
     its own (profiling): :meth:`write_state`, :meth:`load_controls`, :meth:`launch`,
@@ -113,8 +111,6 @@ class WarpEngine(Engine):
         skip_sensors = s.skip_unrecorded_sensors and m0.nhistory == 0 and m0.nplugin == 0
         # Each copy put on Warp's CPU device: what the device model is compared and built from.
         self._cpu_models = batching.put_on_cpu(self._mj_copies)
-        if s.fused_tree:
-            check_fused_tree_supported(self._cpu_models[0])  # before anything is built
         self._baked = batching.baked_fields(self._cpu_models[0])
         default_ncon, default_nj = contact_buffer_sizes(m0, self._cpu_models[0])
         self._nconmax = s.nconmax if s.nconmax is not None else default_ncon
@@ -126,8 +122,7 @@ class WarpEngine(Engine):
         with wp.ScopedDevice(self._device):
             data = mjw.make_data(m0, nworld=self.num_samples, nconmax=self._nconmax,
                                  njmax=self._njmax)
-            step: Callable[[Any, Any], None] = (
-                FusedTreeStep(model, data) if s.fused_tree else mjw.step)
+            step: Callable[[Any, Any], None] = mjw.step
         self._naconmax = int(data.naconmax)
         self._horizon = Horizon(model, data, step, self.horizon, self.substeps, skip_sensors,
                                 self._device)
@@ -164,8 +159,7 @@ class WarpEngine(Engine):
 
     @property
     def step_function(self) -> Callable[[Any, Any], None]:
-        """What steps the worlds: a :class:`~mppi_gym.engines.warp.tree.FusedTreeStep` (its
-        stage methods profile stage by stage) or ``mujoco_warp.step``."""
+        """What steps the worlds: ``mujoco_warp.step``."""
         return self._horizon.step_function
 
     @property
