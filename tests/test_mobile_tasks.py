@@ -240,6 +240,33 @@ def test_diff_drive_moves_through_its_wheels():
     assert abs(data.qpos[0]) < 0.01
 
 
+@pytest.mark.parametrize("timestep", [0.02, 0.04])  # the world's and the planner's step
+def test_diff_drive_stays_stable_under_random_commands(timestep):
+    """Random (v, omega) commands, held 0.08 s, for 144 steps, on 32 robots: none blows up.
+
+    The servos act on tendons spanning both wheels, whose damping MuJoCo 4.2 integrates
+    explicitly: without the wheels' armature (DiffDriveDims.wheel_armature) a wheel that lifts
+    off spins up and the state reaches 1e8 (about half of these rollouts at 0.04 s)."""
+    from mujoco import rollout
+
+    model, data = _floor_and_robot()
+    model.opt.timestep = timestep
+    mujoco.mj_forward(model, data)
+    k, steps = 32, round(144 * 0.04 / timestep)
+    rng = np.random.default_rng(7)
+    hold = round(0.08 / timestep)
+    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    controls = np.repeat(rng.uniform(low, high, size=(k, steps // hold, model.nu)), hold, axis=1)
+    start = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, start, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    state, _ = rollout.rollout(model, data, np.tile(start, (k, 1)), controls)
+    wheels = model.jnt_dofadr[model.joint("robot/left").id] + np.arange(2)
+    qvel = state[:, :, 1 + model.nq + wheels]  # FULLPHYSICS: time, qpos, qvel, ...
+    assert np.isfinite(state).all()
+    # Commands ask at most 1 m/s and 2 rad/s: wheel speeds of about 20 rad/s.
+    assert np.abs(qvel).max() < 40.0, np.abs(qvel).max()
+
+
 @pytest.mark.parametrize(("env_id", "samples"), [("mppi_gym/OmniPushBox-v0", 128),
                                                  ("mppi_gym/OmniPushSphere-v0", 128),
                                                  ("mppi_gym/DiffDrivePushBox-v0", 128)])

@@ -73,6 +73,12 @@ class DiffDriveDims:
     max_speed: float = 1.0  # |v| [m/s]
     max_yaw_rate: float = 2.0  # |omega| [rad/s]
     wheel_friction: float = 1.0  # sliding friction of the wheels' rubber
+    # Each wheel hinge's armature [kg m^2]: the motor's rotor inertia reflected through its
+    # gearbox (about 1e-5 kg m^2 x a 30-40:1 ratio). Physically there, and needed: the v / omega
+    # servos act on tendons that span both wheels (cross-branch), whose velocity damping MuJoCo
+    # >= 4.2 integrates explicitly, and with the bare 0.00256 kg m^2 sphere a lifted wheel is
+    # unstable at 0.02-0.04 s steps (h d / I = 2.9-5.8 > 2).
+    wheel_armature: float = 0.015
 
 
 OMNI_BASE = OmniBaseDims()
@@ -167,7 +173,8 @@ def diff_drive_spec(dims: DiffDriveDims = DIFF_DRIVE, *, kv: float | None = None
     half_track = dims.track / 2.0
     for side, y in (("left", half_track), ("right", -half_track)):
         wheel = chassis.add_body(name=f"{side}_wheel", pos=[0.0, y, 0.0])
-        wheel.add_joint(name=side, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+        wheel.add_joint(name=side, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
+                        armature=dims.wheel_armature)
         geom = wheel.add_geom(name=f"{side}_wheel", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                               size=[r, 0, 0], mass=dims.wheel_mass,
                               friction=[dims.wheel_friction, 0.005, 0.0001],
