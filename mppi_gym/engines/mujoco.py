@@ -131,7 +131,9 @@ class MujocoEngine(Engine):
             self._workers = [mj_rollout.Rollout(nthread=0) for _ in range(self.nthread)]
             if self.nthread > 1:
                 self._pool = concurrent.futures.ThreadPoolExecutor(self.nthread - 1)
-            self._x0 = np.zeros((k, self._nstate))
+        # Every rollout's start state, one row each: without rollout's checks (below) a single
+        # row is not broadcast.
+        self._x0 = np.zeros((k, self._nstate))
         # State vector layout of mjSTATE_FULLPHYSICS: time, qpos, qvel, act, ...
         self._qpos = slice(1, 1 + self.model.nq)
         self._qvel = slice(1 + self.model.nq, 1 + self.model.nq + self.model.nv)
@@ -195,13 +197,18 @@ class MujocoEngine(Engine):
 
     def _roll(self, start: int, stop: int, x0: np.ndarray, u: np.ndarray) -> None:
         """Roll out samples start..stop-1 into their rows of the output buffers."""
+        np.copyto(self._x0[start:stop], x0)
+        # Without rollout's checks (Python, per model and buffer, on every call): the buffers
+        # are the engine's own and the controls passed check_inputs, so every shape and dtype
+        # is already right.
         kwargs = dict(
-            initial_state=x0,
+            initial_state=self._x0[start:stop],
             control=u[start:stop],
             # Row slices of C-ordered buffers are contiguous views: rollout writes into them.
             state=self._state[start:stop],
             sensordata=self._sensordata[start:stop],
-            skip_checks=False,
+            nstep=self._nstep,
+            skip_checks=True,
         )
         models = self._models[start:stop]
         if self._runner is not None:
