@@ -8,10 +8,11 @@ of three timings, each over the same planner models (the agent's domain-randomiz
 - ``rollout``: the agent's engine alone, ``engine.rollout(state, controls)``;
 - ``floor``: the least any code can spend on those rollouts with that simulator. For ``mujoco``
   a raw ``mujoco.rollout`` of the same variants on the same threads, outputs preallocated and
-  checks skipped; for ``warp`` a plain MuJoCo Warp graph (``put_model`` of variant 0,
-  ``make_data`` of K worlds, the horizon's ``mujoco_warp.step`` calls captured once and
-  replayed). Both run the physics steps the planner needs: T x substeps, plus the one step whose
-  sensors read the last state (the cost of step t reads x_{t+1}).
+  checks skipped; for ``warp`` a plain MuJoCo Warp graph (``put_model`` of variant 0 with the
+  engine's solver iterations, ``make_data`` of K worlds, the horizon's ``mujoco_warp.step``
+  calls captured once and replayed). Both run the physics steps the planner needs: T x
+  substeps, plus the one step whose sensors read the last state (the cost of step t reads
+  x_{t+1}).
 
 ``act / floor`` is what the planner costs over the simulator: sampling, the cost, the update and
 the host round trip. :func:`write_markdown` makes LATENCY.md from every table JSON in a folder.
@@ -35,6 +36,7 @@ import mppi_gym
 from mppi_gym.bench.agents import agent_config
 from mppi_gym.bench.variants import EngineVariant, as_engine_input, block
 from mppi_gym.engines import State
+from mppi_gym.engines.model_edits import copies_with_solver_iterations
 
 __all__ = ["TABLE_KS", "TimingBudget", "latency_row", "mujoco_floor", "warp_floor",
            "write_markdown"]
@@ -196,7 +198,10 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
                                  state)
             row["nthread"] = engine.nthread  # type: ignore[attr-defined]
         elif variant.engine == "warp":
-            floor = warp_floor(engine.variants, k, config.horizon, task.substeps, state,
+            # The floor's model has the engine's solver iterations, so both solve alike.
+            solver_models = copies_with_solver_iterations(
+                engine.variants, settings.iterations, settings.ls_iterations)  # type: ignore
+            floor = warp_floor(solver_models, k, config.horizon, task.substeps, state,
                                engine.nconmax, engine.njmax,  # type: ignore[attr-defined]
                                engine.device)  # type: ignore[attr-defined]
         else:

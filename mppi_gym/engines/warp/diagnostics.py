@@ -29,9 +29,11 @@ PEAK_SLOTS = ("contacts", "collisions", "constraint_rows", "overflow", "solver_i
               "solver_iterations_sum")
 
 # Overflow bits that mean dropped contacts or constraints, i.e. wrong physics. The solver's
-# ITERATIONS / LS_ITERATIONS bits only say that it stopped at opt.iterations, as MuJoCo C does.
+# ITERATIONS / LS_ITERATIONS bits only say that it stopped at opt.iterations, as MuJoCo C does;
+# BADQACC (a NaN, inf or huge qacc) is a diverged world, which the planner tells from its states
+# and weights zero, as it does for MuJoCo C's resets.
 FATAL_OVERFLOW = int(mjw.OverflowType.ALL) & ~int(
-    mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
+    mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS | mjw.OverflowType.BADQACC
 )
 
 

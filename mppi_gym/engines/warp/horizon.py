@@ -14,6 +14,7 @@ device the same kernels are launched one by one.
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -139,8 +140,18 @@ class Horizon:
             # Kernels are compiled and loaded on first launch, which a capture cannot do.
             self.run()
             wp.synchronize_device(self.device)
-            with wp.ScopedCapture(device=self.device) as capture:
-                self.run()
+            # No garbage collection while capturing: collecting a closed agent's JAX
+            # executables unloads their CUDA modules, which a stream capture forbids, and the
+            # capture then fails (seen on an H200 when one process built planner after planner).
+            collecting = gc.isenabled()
+            gc.collect()
+            gc.disable()
+            try:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self.run()
+            finally:
+                if collecting:
+                    gc.enable()
         self.graph = capture.graph
 
     def launch(self) -> None:
