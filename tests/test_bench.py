@@ -379,27 +379,35 @@ def test_a_failing_engine_costs_only_its_own_row(tmp_path):
     assert code == 1
 
 
-def test_latency_table_rows_and_markdown(tmp_path, capsys):
+@pytest.mark.parametrize("engine", ["mujoco", "warp"])
+def test_latency_table_rows_and_markdown(tmp_path, engine):
     """bench --table: one row per task x engine x K with act, rollout and floor, and a
-    LATENCY.md beside the JSON that lists it."""
+    LATENCY.md beside the JSON that lists it. DiffDrivePushBox's planner takes one substep
+    where its world takes two: the floor runs the planner's steps."""
+    if engine == "warp":
+        pytest.importorskip("mujoco_warp", reason="the warp rows need the gpu extra")
+    option = "mujoco.nthread=2" if engine == "mujoco" else "warp.device=cpu"
     path = tmp_path / "latency" / "cpu.json"
     path.parent.mkdir()
-    argv = ["bench", "--table", "--engines", "mujoco", "--ks", "4,8", "--agent",
-            "mppi_gym/PointNav-v0", "--table-seconds", "0.01", "--warmup", "1",
-            "--engine-option", "mujoco.nthread=2", "--json", str(path)]
+    argv = ["bench", "--table", "--engines", engine, "--ks", "4,8", "--agent",
+            "mppi_gym/PointNav-v0", "--agent", "mppi_gym/DiffDrivePushBox-v0",
+            "--table-seconds", "0.01", "--warmup", "1", "--engine-option", option,
+            "--json", str(path)]
     assert main(argv) == 0
     doc = json.loads(path.read_text())
     rows = doc["latency"]
-    assert [(r["env_id"], r["engine"], r["K"]) for r in rows] == [
-        ("mppi_gym/PointNav-v0", "mujoco", 4), ("mppi_gym/PointNav-v0", "mujoco", 8)]
+    assert [(r["env_id"].split("/")[1], r["engine"], r["K"]) for r in rows] == [
+        ("PointNav-v0", engine, 4), ("PointNav-v0", engine, 8),
+        ("DiffDrivePushBox-v0", engine, 4), ("DiffDrivePushBox-v0", engine, 8)]
+    assert [r["substeps"] for r in rows] == [1, 1, 1, 1]
     for row in rows:
-        assert row["physics_steps"] == row["T"] * row["substeps"] + 1 and row["nthread"] == 2
+        assert row["physics_steps"] == row["T"] * row["substeps"] + 1
         for timing in ("act", "rollout", "floor"):
             assert row[timing]["n"] >= 10  # the minimum number of calls
             assert 0 < row[timing]["median_ms"] <= row[timing]["p99_ms"]
         assert row["act_over_floor"] == row["act"]["median_ms"] / row["floor"]["median_ms"]
     table = (path.parent / "LATENCY.md").read_text()
-    assert table.count("| PointNav-v0 | mujoco |") == 2 and "[cpu.json](cpu.json)" in table
+    assert table.count(f"| PointNav-v0 | {engine} |") == 2 and "[cpu.json](cpu.json)" in table
     import mujoco
 
     assert f"mujoco {mujoco.__version__}" in table  # the versions column

@@ -36,7 +36,6 @@ import mppi_gym
 from mppi_gym.bench.agents import agent_config
 from mppi_gym.bench.variants import EngineVariant, as_engine_input, block
 from mppi_gym.engines import State
-from mppi_gym.engines.model_edits import copies_with_solver_iterations
 
 __all__ = ["TABLE_KS", "TimingBudget", "latency_row", "mujoco_floor", "warp_floor",
            "write_markdown"]
@@ -167,7 +166,7 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
         task = mppi_gym.make_task(env_id)
         config = agent_config(task.mppi, k)
         settings = variant.settings(task.planner.engine(variant.engine))
-        row.update(T=config.horizon, substeps=task.substeps, V=config.num_variants,
+        row.update(T=config.horizon, V=config.num_variants,
                    iterations=getattr(config, "iterations", 1),
                    settings=dataclasses.asdict(settings))
         agent = MPPIAgent(task, config, engine=variant.engine, settings=settings)
@@ -192,21 +191,26 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
         controls = as_engine_input(variant.engine, np.asarray(agent.last.controls))
         engine = agent.engine
         bare = timed_calls(lambda: block(engine.rollout(state, controls)), budget)
-        nstep = config.horizon * task.substeps + 1
+        # The engine's own step counts: a task's planner may take other substeps than its world.
+        horizon, substeps = engine.horizon, engine.substeps
+        nstep = horizon * substeps + 1
         if variant.engine == "mujoco":
             floor = mujoco_floor(engine.variants, k, nstep, engine.nthread,  # type: ignore
                                  state)
             row["nthread"] = engine.nthread  # type: ignore[attr-defined]
         elif variant.engine == "warp":
-            # The floor's model has the engine's solver iterations, so both solve alike.
-            solver_models = copies_with_solver_iterations(
+            from mppi_gym.engines.warp.batching import engine_copies
+
+            # The floor's model is the engine's own copy (its solver iterations, the flags
+            # MuJoCo Warp takes), so both solve alike.
+            solver_models = engine_copies(
                 engine.variants, settings.iterations, settings.ls_iterations)  # type: ignore
-            floor = warp_floor(solver_models, k, config.horizon, task.substeps, state,
+            floor = warp_floor(solver_models, k, horizon, substeps, state,
                                engine.nconmax, engine.njmax,  # type: ignore[attr-defined]
                                engine.device)  # type: ignore[attr-defined]
         else:
             floor = None
-        row["physics_steps"] = nstep
+        row.update(substeps=substeps, physics_steps=nstep)
         row["act"] = summary_ms(act_ms)
         row["rollout"] = summary_ms(bare)
         if floor is not None:
