@@ -23,13 +23,12 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from mppi_gym.bench.commands import add_bench_command, non_negative_int, positive_int
-from mppi_gym.bench.eval import add_eval_command
 from mppi_gym.bench.profile import add_profile_command
-from mppi_gym.bench.report import output_path
-from mppi_gym.bench.reproduce import add_reproduce_command
 from mppi_gym.bench.soak import add_soak_command
 from mppi_gym.engines import ENGINE_CHOICES
 from mppi_gym.envs.registry import TASKS, task_spec
+from mppi_gym.evaluate.commands import add_eval_command
+from mppi_gym.paper.reproduce import add_reproduce_command
 from mppi_gym.planners import PLANNERS, planner_class, planner_settings_from_strings
 from mppi_gym.realtime.commands import (
     add_realtime_arguments,
@@ -38,6 +37,7 @@ from mppi_gym.realtime.commands import (
     run_realtime,
 )
 from mppi_gym.realtime.planners import realtime_rollout_budget
+from mppi_gym.reports.report import output_path
 from mppi_gym.viewer.commands import (
     add_view_command,
     add_viewer_arguments,
@@ -202,8 +202,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_id(args.id)
     check_realtime_arguments(args)
     check_viewer_arguments(args)
-    from mppi_gym.bench.report import IncrementalReport, ReportWriteError
     from mppi_gym.evaluation import run_episodes, run_record, summarize
+    from mppi_gym.reports.report import IncrementalReport, ReportWriteError
 
     env, agent = _world_and_agent(args)
     if args.realtime:  # the world in wall-clock time, the planner in its own thread

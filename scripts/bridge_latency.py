@@ -28,9 +28,9 @@ import numpy as np
 
 import mppi_gym  # noqa: F401  (registers the ids)
 from mppi_gym.agents import MPPIAgent
-from mppi_gym.bench.report import write_report
 from mppi_gym.realtime.client import BridgeClient
 from mppi_gym.realtime.stats import percentiles_ms
+from mppi_gym.reports.report import write_report
 
 
 def main() -> int:

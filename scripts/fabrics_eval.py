@@ -23,8 +23,8 @@ import numpy as np
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.fabrics import FabricsAgent
-from mppi_gym.bench.report import check_output_path, write_report
 from mppi_gym.evaluation import EpisodeResult, results_record, run_episodes
+from mppi_gym.reports.report import check_output_path, write_report
 
 
 def main(argv: list[str] | None = None) -> int:

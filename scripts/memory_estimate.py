@@ -18,9 +18,9 @@ import sys
 
 import numpy as np
 
-from mppi_gym.bench.provenance import machine_info
 from mppi_gym.engines import State, make_engine
 from mppi_gym.envs.registry import make_task
+from mppi_gym.reports.provenance import machine_info
 
 
 def free_bytes(engine: str) -> float:

@@ -29,10 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from mppi_gym.agents import MPPIAgent
-from mppi_gym.bench.report import write_report
 from mppi_gym.engines import resolve_engine
 from mppi_gym.envs import make_task
 from mppi_gym.evaluation import run_episodes, run_record
+from mppi_gym.reports.report import write_report
 
 # table -> (env id, episodes per run, [(task kwargs, [env kwargs of each run sharing it])])
 TABLES: dict[str, tuple[str, int, list[tuple[dict[str, Any], list[dict[str, Any]]]]]] = {

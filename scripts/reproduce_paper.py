@@ -7,10 +7,10 @@
     python scripts/reproduce_paper.py --report        # only the tables, from the runs there
 
 Writes ``benchmarks/paper/runs/<row>_<engine>.json`` (resumable), ``results.json`` and
-``RESULTS.md``; see ``mppi_gym.bench.reproduce``.
+``RESULTS.md``; see ``mppi_gym.paper.reproduce``.
 """
 
-from mppi_gym.bench.reproduce import main
+from mppi_gym.paper.reproduce import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from mppi_gym.agents.sb3_training import REWARD_KWARGS, CurvePoint, plot_curve
-from mppi_gym.bench.report import mean_std
+from mppi_gym.reports.report import mean_std
 
 # folder under DIR -> (id, task options of its compare run and training runs)
 TASKS: dict[str, tuple[str, dict[str, Any]]] = {

@@ -40,8 +40,8 @@ import jax
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.brax_ppo import REWARDS, PPOConfig, TaskBraxEnv, save_policy, train_ppo
 from mppi_gym.agents.sb3_features import FEATURE_MAPS
-from mppi_gym.bench.report import write_report
 from mppi_gym.evaluation import results_record, run_episodes
+from mppi_gym.reports.report import write_report
 
 
 def _layers(text: str) -> tuple[int, ...]:

@@ -27,12 +27,12 @@ from typing import Any
 import gymnasium as gym
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.loading import load_agent, parse_agent_spec
 from mppi_gym.agents.sb3_features import FEATURE_MAPS
 from mppi_gym.agents.sb3_training import DEFAULT_ENTRIES, plot_curve, train
-from mppi_gym.bench.provenance import package_versions
-from mppi_gym.bench.report import write_report
+from mppi_gym.evaluate.loading import load_agent, parse_agent_spec
 from mppi_gym.evaluation import results_record, run_episodes, summarize
+from mppi_gym.reports.provenance import package_versions
+from mppi_gym.reports.report import write_report
 
 
 def hyperparameter(text: str) -> tuple[str, Any]:

@@ -16,13 +16,13 @@ from mppi_gym.bench.equivalence import (
     paired_controls,
     random_controls,
 )
-from mppi_gym.bench.provenance import PACKAGES, machine_info
-from mppi_gym.bench.report import IncrementalReport, write_report
 from mppi_gym.bench.scenes import file_scene, push_scene, push_spec
 from mppi_gym.bench.timing import memory_probe, stats_ms
 from mppi_gym.bench.variants import EngineVariant
 from mppi_gym.cli import main
 from mppi_gym.engines import Trajectory, engine_class, make_engine
+from mppi_gym.reports.provenance import PACKAGES, machine_info
+from mppi_gym.reports.report import IncrementalReport, write_report
 from mppi_gym.settings import MujocoSettings, WarpSettings
 
 # Two motor-driven links without contacts: MJX on a CPU compiles it in seconds, not minutes.

@@ -35,8 +35,8 @@ from mppi_gym.agents.brax_ppo import (
     save_policy,
     to_ctrl,
 )
-from mppi_gym.agents.loading import load_agent, parse_agent_spec
 from mppi_gym.agents.sb3_features import feature_map
+from mppi_gym.evaluate.loading import load_agent, parse_agent_spec
 from mppi_gym.tasks.rewards import GoalRewardWeights
 
 POINT_NAV, PANDA_REACH = "mppi_gym/PointNav-v0", "mppi_gym/PandaReach-v0"

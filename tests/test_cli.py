@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from mppi_gym.agents import MPPIConfig
-from mppi_gym.bench.report import check_output_path
 from mppi_gym.cli import main
 from mppi_gym.evaluation import episode_differences
+from mppi_gym.reports.report import check_output_path
 from mppi_gym.tasks.panda_push import PushWeights
 
 POINT_NAV = ["run", "mppi_gym/PointNav-v0", "--engine", "mujoco"]

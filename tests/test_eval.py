@@ -19,7 +19,9 @@ import numpy as np
 import pytest
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.loading import (
+from mppi_gym.cli import main
+from mppi_gym.evaluate.commands import progress_enabled
+from mppi_gym.evaluate.loading import (
     AgentOptions,
     RandomPolicy,
     load_agent,
@@ -27,9 +29,7 @@ from mppi_gym.agents.loading import (
     parse_agent_specs,
     sb3_algorithm,
 )
-from mppi_gym.bench.eval import progress_enabled
-from mppi_gym.bench.eval_trace import TraceRecorder
-from mppi_gym.cli import main
+from mppi_gym.evaluate.trace import TraceRecorder
 from mppi_gym.evaluation import run_episode, run_episodes
 
 ENV = "mppi_gym/PointNav-v0"
@@ -205,7 +205,7 @@ def test_brax_checkpoint_round_trip_acts_alike(tmp_path):
 def test_control_effort_is_the_mean_squared_fraction_of_the_applied_limit():
     from gymnasium.spaces import Box
 
-    from mppi_gym.bench.eval_trace import control_effort
+    from mppi_gym.evaluate.trace import control_effort
 
     box = Box(np.array([-2.0, -1.0]), np.array([2.0, 3.0]))
     # clipped to the box first (-4 -> -2); scaled by max(|low|, |high|): 2 and 3
@@ -290,7 +290,7 @@ def test_eval_random_writes_report_plots_and_a_video(tmp_path, monkeypatch, caps
 
 
 def test_an_episodes_first_act_is_recorded_apart(tmp_path):
-    from mppi_gym.bench.eval import episode_record
+    from mppi_gym.evaluate.commands import episode_record
     from mppi_gym.evaluation import EpisodeResult
 
     # The first act of a run holds the JIT compilation: kept on its own, not only in a p99.

@@ -12,11 +12,12 @@ import gymnasium as gym
 import pytest
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.bench import paper_runs, reproduce
-from mppi_gym.bench.paper import COLUMNS, EXPERIMENTS, all_rows, find_rows
-from mppi_gym.bench.paper_report import collect, markdown
 from mppi_gym.cli import main as cli_main
 from mppi_gym.envs.registry import task_spec
+from mppi_gym.paper import reproduce
+from mppi_gym.paper import runs as paper_runs
+from mppi_gym.paper.results import collect, markdown
+from mppi_gym.paper.rows import COLUMNS, EXPERIMENTS, all_rows, find_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK_ROW = "1_point_nav"

@@ -24,10 +24,10 @@ from mppi_gym.agents.baselines import (
     save_checkpoint,
     stats_path,
 )
-from mppi_gym.agents.loading import load_agent, parse_agent_spec
 from mppi_gym.agents.sb3_features import feature_map
 from mppi_gym.agents.sb3_training import ZOO_ENTRIES, train, zoo_entry
 from mppi_gym.envs import TASKS
+from mppi_gym.evaluate.loading import load_agent, parse_agent_spec
 from mppi_gym.evaluation import run_episode
 from mppi_gym.tasks.panda_reach import EE_SITE
 from mppi_gym.tasks.pick_place_scene import CUBE_HALF

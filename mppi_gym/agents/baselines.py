@@ -139,7 +139,7 @@ class SB3Policy:
         observation statistics at ``stats`` or, where None, those beside it
         (:func:`stats_path`) if there are any, and the feature map it was trained behind
         (``features``, built for the world's task: see
-        :func:`~mppi_gym.agents.loading.load_agent`). A checkpoint that names statistics
+        :func:`~mppi_gym.evaluate.loading.load_agent`). A checkpoint that names statistics
         which are missing, or a feature map other than ``features``, is refused (a
         ValueError): the policy would see other inputs than in training."""
         model = algorithm(algo).load(path, device="cpu")
@@ -148,7 +148,7 @@ class SB3Policy:
         given = getattr(features, "name", None)
         if wanted != given:
             raise ValueError(f"checkpoint {path} was trained on the feature map {wanted!r}, "
-                             f"not {given!r}" + (" (mppi_gym.agents.loading.load_agent builds "
+                             f"not {given!r}" + (" (mppi_gym.evaluate.loading.load_agent builds "
                                                  "it for a world)" if wanted else ""))
         recorded = meta.get("vecnormalize")
         if stats is None:

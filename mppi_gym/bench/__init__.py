@@ -1,16 +1,15 @@
-"""Engine benchmarks behind ``mppi-gym bench``, and the provenance every report carries.
+"""Engine speed behind ``mppi-gym bench``, ``profile`` and ``soak``.
 
-- :mod:`~mppi_gym.bench.provenance`: where a number was measured (:func:`machine_info`).
-- :mod:`~mppi_gym.bench.report`: JSON reports, written once or rewritten after every row.
 - :mod:`~mppi_gym.bench.timing`: repeated timing and a memory probe.
 - :mod:`~mppi_gym.bench.equivalence`: does an engine match the ``mujoco`` reference?
 - :mod:`~mppi_gym.bench.scenes`: the capsule-arm push scene and scenes from MJCF files.
-- :mod:`~mppi_gym.bench.rollouts`, :mod:`~mppi_gym.bench.agents`: the two benchmarks.
-- :mod:`~mppi_gym.bench.commands`: the ``bench`` subcommand.
-- :mod:`~mppi_gym.bench.eval`: ``eval`` and ``compare`` (with ``eval_trace``, the per-step
-  recorder, ``eval_plots`` and ``eval_video``).
+- :mod:`~mppi_gym.bench.variants`: an engine and its settings as one benchmark row.
+- :mod:`~mppi_gym.bench.rollouts`, :mod:`~mppi_gym.bench.agents`: the two benchmarks, and
+  :mod:`~mppi_gym.bench.tables` their lines and closing table.
+- :mod:`~mppi_gym.bench.commands`: the ``bench`` subcommand; :mod:`~mppi_gym.bench.profile`
+  and :mod:`~mppi_gym.bench.soak` the other two.
 
-This package sits on top: it may import every other part of ``mppi_gym``, nothing below it
-imports it (except the CLI and the reports that take its provenance). Importing it is light;
-each module imports what it needs.
+It sits beside :mod:`mppi_gym.evaluate` and :mod:`mppi_gym.paper`, over the worlds, planners
+and engines, and writes its JSON through :mod:`mppi_gym.reports`. Importing it is light; each
+module imports what it needs.
 """

@@ -19,12 +19,12 @@ import gymnasium as gym
 import numpy as np
 
 import mppi_gym
-from mppi_gym.bench.report import IncrementalReport
 from mppi_gym.bench.rollouts import RunOptions
 from mppi_gym.bench.tables import agent_line
 from mppi_gym.bench.timing import memory_probe, stats_ms, timed
 from mppi_gym.bench.variants import EngineVariant, as_engine_input, block
 from mppi_gym.engines import State
+from mppi_gym.reports.report import IncrementalReport
 
 
 def agent_config(mppi: Any, k: int, horizon: int | None = None) -> Any:

@@ -16,9 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from mppi_gym.bench.report import output_path
 from mppi_gym.bench.scenes import CONES, PUSH_HORIZON, PUSH_SUBSTEPS
 from mppi_gym.bench.variants import EngineVariant, available_engines
+from mppi_gym.reports.report import output_path
 from mppi_gym.settings import ENGINE_SETTINGS, replace_from_strings
 
 EXAMPLES = """\
@@ -229,11 +229,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     import jax
 
     from mppi_gym.bench.agents import bench_agents
-    from mppi_gym.bench.report import IncrementalReport
     from mppi_gym.bench.rollouts import RunOptions, bench_scene
     from mppi_gym.bench.scenes import file_scene, push_scene
     from mppi_gym.bench.tables import summary
     from mppi_gym.bench.variants import gpu_present
+    from mppi_gym.reports.report import IncrementalReport
 
     engines = args.engines
     if engines is None:

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from mppi_gym.bench.agents import agent_config
-from mppi_gym.bench.provenance import machine_info, now_utc
-from mppi_gym.bench.report import output_path, write_json
 from mppi_gym.bench.timing import time_calls
+from mppi_gym.reports.provenance import machine_info, now_utc
+from mppi_gym.reports.report import output_path, write_json
 from mppi_gym.settings import WarpSettings, replace_from_strings
 
 __all__ = ["add_profile_command", "profile_agent", "profile_engine"]

@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from mppi_gym.bench.equivalence import check_engine, random_controls
-from mppi_gym.bench.report import IncrementalReport
 from mppi_gym.bench.scenes import Scene
 from mppi_gym.bench.tables import rollout_line
 from mppi_gym.bench.timing import memory_probe, timed
@@ -27,6 +26,7 @@ from mppi_gym.bench.variants import (
     warp_info,
 )
 from mppi_gym.engines import Engine
+from mppi_gym.reports.report import IncrementalReport
 
 
 @dataclasses.dataclass(frozen=True)

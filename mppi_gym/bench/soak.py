@@ -234,9 +234,9 @@ def soak(env_id: str, *, engine: str = "auto", calls: int = 100_000, seed: int =
     check_soak_args(calls, warmup_calls, window)
     import gymnasium as gym
 
-    from mppi_gym.bench.report import IncrementalReport, report_document
     from mppi_gym.engines import resolve_engine
     from mppi_gym.envs.registry import make_agent
+    from mppi_gym.reports.report import IncrementalReport, report_document
     from mppi_gym.settings import replace_from_strings
 
     name = resolve_engine(engine)

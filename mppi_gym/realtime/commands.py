@@ -116,8 +116,8 @@ def run_realtime(args: argparse.Namespace, env: Any, agent: Any,
     (``--json``) in a report rewritten after every episode. 0, or 130 on Ctrl-C.
     ``on_loop(loop)``, when given, is called once the loop is built, before it runs (the
     viewer appends its ``on_plan`` / ``on_step`` hooks there)."""
-    from mppi_gym.bench.report import IncrementalReport
     from mppi_gym.evaluation import run_record
+    from mppi_gym.reports.report import IncrementalReport
 
     try:
         settings = RealtimeSettings(rate_hz=args.rate, timeout_s=args.plan_timeout)

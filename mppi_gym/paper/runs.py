@@ -1,6 +1,6 @@
 """The runs behind the paper's tables: one JSON per row and engine, checked, made or imported.
 
-Each row of :mod:`~mppi_gym.bench.paper` on one engine has exact settings
+Each row of :mod:`~mppi_gym.paper.rows` on one engine has exact settings
 (:class:`RunSettings`: id, ``gym.make`` options, engine, episodes, first seed, K, T). Its run
 is ``runs/<row>_<engine>.json`` (``..._k<K>.json`` for a K other than the row's), the document
 ``mppi-gym run --json`` writes (date, command, machine, settings, summary, every episode) with
@@ -25,9 +25,9 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mppi_gym.bench.paper import PaperRow, all_rows
-from mppi_gym.bench.provenance import now_utc
-from mppi_gym.bench.report import jsonable, write_json
+from mppi_gym.paper.rows import PaperRow, all_rows
+from mppi_gym.reports.provenance import now_utc
+from mppi_gym.reports.report import jsonable, write_json
 
 __all__ = ["QUICK", "ROOT", "ImportRefused", "RunSettings", "check_record", "display_path",
            "existing_run", "git_commit", "import_file", "load_json", "record_agent",

@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from mppi_gym.bench.paper import COLUMNS, EXPERIMENTS, PaperRow
-from mppi_gym.bench.paper_runs import check_record, load_json, resolve_settings
+from mppi_gym.paper.rows import COLUMNS, EXPERIMENTS, PaperRow
+from mppi_gym.paper.runs import check_record, load_json, resolve_settings
 
 __all__ = ["SHOWN_ENGINES", "collect", "markdown", "run_metrics"]
 

@@ -4,7 +4,7 @@ Every experiment of ``../shared/paper/EXPERIMENTS.md`` that has a task here is l
 :data:`EXPERIMENTS`, with the paper's numbers (units and spread as the paper gives them), the
 registered id and ``gym.make`` options of each row, and the episodes and seeds it runs on. The
 seeds are those of the committed runs (``benchmarks/NOTES.md``), so that those runs can be
-imported (:mod:`~mppi_gym.bench.paper_runs`) rather than re-made.
+imported (:mod:`~mppi_gym.paper.runs`) rather than re-made.
 
 A row compares the paper's numbers with ours column by column (:data:`COLUMNS`): success,
 time to goal (each task's own time metric), final cost, path length, clearance and solver time

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from mppi_gym.bench.provenance import machine_info, now_utc
+from mppi_gym.reports.provenance import machine_info, now_utc
 
 
 def jsonable(x: Any) -> Any:

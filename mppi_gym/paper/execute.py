@@ -1,7 +1,7 @@
 """Making a row's run: the one evaluation loop on the row's world, a report after every episode.
 
 :func:`run_row` runs MPPI (or, for the fabrics rows, :class:`~mppi_gym.agents.fabrics.
-FabricsAgent`) with a row's :class:`~mppi_gym.bench.paper_runs.RunSettings` through
+FabricsAgent`) with a row's :class:`~mppi_gym.paper.runs.RunSettings` through
 :func:`mppi_gym.evaluation.run_episodes`, and writes what ``mppi-gym run --json`` writes (or
 ``scripts/fabrics_eval.py`` for fabrics) plus the ``paper_row`` block, rewritten after every
 episode: a run that is stopped keeps its episodes, marked incomplete, and is made again from
@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from mppi_gym.bench.paper_runs import FABRICS_POLICY, RunSettings, git_commit, run_path
-from mppi_gym.bench.provenance import now_utc
-from mppi_gym.bench.report import IncrementalReport
+from mppi_gym.paper.runs import FABRICS_POLICY, RunSettings, git_commit, run_path
+from mppi_gym.reports.provenance import now_utc
+from mppi_gym.reports.report import IncrementalReport
 
 __all__ = ["fabrics_available", "run_row"]
 

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from mppi_gym.bench.eval_trace import EpisodeTrace
+from mppi_gym.evaluate.trace import EpisodeTrace
 
 __all__ = ["AgentRun", "plot_all", "plot_costs", "plot_diagnostics", "plot_paths",
            "plot_success", "time_to_success"]

@@ -6,8 +6,8 @@
     mppi-gym reproduce --import benchmarks/cpu/reach_mujoco_kdefault.json
     mppi-gym reproduce --report                 # the tables from the runs there, nothing run
 
-Each row of :mod:`~mppi_gym.bench.paper` runs on the chosen engine through the one evaluation
-loop into ``OUT/runs/<row>_<engine>.json`` (:mod:`~mppi_gym.bench.paper_exec`); a row whose run
+Each row of :mod:`~mppi_gym.paper.rows` runs on the chosen engine through the one evaluation
+loop into ``OUT/runs/<row>_<engine>.json`` (:mod:`~mppi_gym.paper.execute`); a row whose run
 is there, complete and made with the row's settings is kept, so a full run can be made in
 pieces and on several machines (``--force`` makes it again). ``--import`` takes committed runs
 instead, each only where its settings are a row's (refused, with the difference, otherwise; a
@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from mppi_gym.bench.commands import positive_int
-from mppi_gym.bench.report import check_output_path, write_json
 from mppi_gym.engines import ENGINE_CHOICES
+from mppi_gym.reports.report import check_output_path, write_json
 
 __all__ = ["DEFAULT_OUT", "add_reproduce_command", "cmd_reproduce", "main"]
 
@@ -95,7 +95,7 @@ class Refusals:
     """``OUT/refused.json``: the committed runs an import refused, one entry per (file, run)."""
 
     def __init__(self, out: Path) -> None:
-        from mppi_gym.bench.paper_runs import load_json
+        from mppi_gym.paper.runs import load_json
 
         self.path = out / "refused.json"
         self.entries: list[dict[str, Any]] = (
@@ -118,7 +118,7 @@ class Refusals:
 
 def _imports(args: argparse.Namespace, rows: Sequence[Any], out: Path,
              refusals: Refusals) -> list[str]:
-    from mppi_gym.bench.paper_runs import ImportRefused, display_path, import_file
+    from mppi_gym.paper.runs import ImportRefused, display_path, import_file
 
     errors = []
     for path in args.imports:
@@ -139,8 +139,8 @@ def _imports(args: argparse.Namespace, rows: Sequence[Any], out: Path,
 
 
 def _run(args: argparse.Namespace, rows: Sequence[Any], engine: str, out: Path) -> None:
-    from mppi_gym.bench.paper_exec import fabrics_available, run_row
-    from mppi_gym.bench.paper_runs import existing_run, resolve_settings, run_path
+    from mppi_gym.paper.execute import fabrics_available, run_row
+    from mppi_gym.paper.runs import existing_run, resolve_settings, run_path
 
     command = "mppi-gym " + shlex.join(args.argv)
     no_fabrics = fabrics_available() if any(r.agent == "fabrics" for r in rows) else None
@@ -165,7 +165,7 @@ def write_tables(out: Path, refused: Sequence[dict[str, Any]] = (),
                  quick: bool = False) -> dict[str, Any]:
     """``OUT/results.json`` and ``OUT/RESULTS.md`` from every run under ``out`` (``quick``:
     checked against the rows' ``--quick`` settings)."""
-    from mppi_gym.bench.paper_report import collect, markdown, public
+    from mppi_gym.paper.results import collect, markdown, public
 
     results = collect(out, refused, quick)
     write_json(out / "results.json", {"command": HEADER_COMMAND, **public(results)})
@@ -176,8 +176,8 @@ def write_tables(out: Path, refused: Sequence[dict[str, Any]] = (),
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Import or run the selected rows, then write the tables; 0 when all went, 2 when an
     import was refused (the tables are still written), 130 after Ctrl-C (likewise)."""
-    from mppi_gym.bench.paper import find_rows
     from mppi_gym.engines import engine_class, resolve_engine
+    from mppi_gym.paper.rows import find_rows
 
     if args.report and (args.imports or args.force):
         _fail("--report writes the tables only; it takes no --import or --force")

@@ -7,10 +7,10 @@
 
 Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
 episodes ``seed, seed + 1, ...`` of the same world, with a recorder
-(:class:`~mppi_gym.bench.eval_trace.TraceRecorder`) for the plots and videos. ``--out DIR``
+(:class:`~mppi_gym.evaluate.trace.TraceRecorder`) for the plots and videos. ``--out DIR``
 gets ``episodes.json`` (rewritten after every episode: date, command, machine, the agents'
 specs and settings, their summaries, one record per episode), the PNG plots of
-:mod:`~mppi_gym.bench.eval_plots` and, with ``--video K``, ``videos/LABEL_seedS.mp4`` for the
+:mod:`~mppi_gym.evaluate.plots` and, with ``--video K``, ``videos/LABEL_seedS.mp4`` for the
 first K episodes of each agent. stdout gets a table (or, with ``--json``, the summaries as
 JSON); stderr a progress bar when it is a terminal and ``--json`` is off.
 
@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 from mppi_gym.bench.commands import env_id_arg, non_negative_int, positive_int
-from mppi_gym.bench.eval_plots import AgentRun, plot_all, time_to_success
-from mppi_gym.bench.report import check_output_path, mean_std
 from mppi_gym.engines import ENGINE_CHOICES
+from mppi_gym.evaluate.plots import AgentRun, plot_all, time_to_success
+from mppi_gym.reports.report import check_output_path, mean_std
 
 __all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
            "summary_table"]
@@ -57,7 +57,7 @@ def output_dir(text: str) -> Path:
 
 
 def _agent_specs(text: str) -> list[Any]:
-    from mppi_gym.agents.loading import parse_agent_specs
+    from mppi_gym.evaluate.loading import parse_agent_specs
 
     try:
         return parse_agent_specs(text)
@@ -131,7 +131,7 @@ def episode_record(label: str, result: Any, dt: float, video: Path | None,
     percentiles over all its acts, its first act's time on its own (``first_act_ms``: the
     first episode's holds the JIT compilation, which would otherwise pass for a p99), the
     time to success, the mean control effort over the steps
-    (:func:`~mppi_gym.bench.eval_trace.control_effort`; None without steps) and the video's
+    (:func:`~mppi_gym.evaluate.trace.control_effort`; None without steps) and the video's
     path (relative to ``out``) or None."""
     times = 1e3 * np.asarray(result.act_times_s)
     p50, p95, p99 = (np.percentile(times, [50, 95, 99]) if times.size else [np.nan] * 3)
@@ -227,8 +227,8 @@ def _world(args: argparse.Namespace) -> Any:
 
 def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     """The world and the agents; every mistake found here is ``SystemExit("error: ...")``."""
-    from mppi_gym.agents.loading import PLANNER_KINDS, AgentOptions, load_agent
-    from mppi_gym.bench.eval_video import check_rendering, prepare_offscreen_gl, release_renderer
+    from mppi_gym.evaluate.loading import PLANNER_KINDS, AgentOptions, load_agent
+    from mppi_gym.evaluate.video import check_rendering, prepare_offscreen_gl, release_renderer
 
     if not any(s.kind in PLANNER_KINDS for s in args.agents) and (
             args.samples is not None or args.horizon is not None or args.engine_option
@@ -281,10 +281,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     0 when all ran; 130 after Ctrl-C (the finished episodes kept, the report marked)."""
     from tqdm import tqdm
 
-    from mppi_gym.bench.eval_trace import TraceRecorder
-    from mppi_gym.bench.eval_video import Mp4Writer, release_renderer, render_frame
-    from mppi_gym.bench.report import IncrementalReport, ReportWriteError
+    from mppi_gym.evaluate.trace import TraceRecorder
+    from mppi_gym.evaluate.video import Mp4Writer, release_renderer, render_frame
     from mppi_gym.evaluation import run_episodes, summarize
+    from mppi_gym.reports.report import IncrementalReport, ReportWriteError
 
     env, agents = _setup(args)
     out: Path = args.out
