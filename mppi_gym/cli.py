@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
 import math
 import shlex
@@ -22,14 +21,13 @@ import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from mppi_gym.bench.commands import add_bench_command, non_negative_int, positive_int
+from mppi_gym.bench.commands import add_bench_command
 from mppi_gym.bench.profile import add_profile_command
 from mppi_gym.bench.soak import add_soak_command
-from mppi_gym.engines import ENGINE_CHOICES
+from mppi_gym.cli_args import ALL, Shared, add_shared_arguments, env_kwargs
 from mppi_gym.envs.registry import TASKS, task_spec
 from mppi_gym.evaluate.commands import add_eval_command
 from mppi_gym.paper.reproduce import add_reproduce_command
-from mppi_gym.planners import PLANNERS, planner_class, planner_settings_from_strings
 from mppi_gym.realtime.commands import (
     add_realtime_arguments,
     add_serve_command,
@@ -38,6 +36,7 @@ from mppi_gym.realtime.commands import (
 )
 from mppi_gym.realtime.planners import realtime_rollout_budget
 from mppi_gym.reports.report import output_path
+from mppi_gym.settings.arguments import positive_int
 from mppi_gym.viewer.commands import (
     add_view_command,
     add_viewer_arguments,
@@ -97,68 +96,30 @@ def _table(summary: dict[str, Any]) -> str:
 
 
 def _world_and_agent(args: argparse.Namespace) -> tuple[Any, Any]:
-    """The world and the agent of ``mppi-gym run``; every mistake in the arguments fails here,
-    before the first episode, as ``SystemExit("error: ...")`` (one line, exit status 2)."""
-    import gymnasium as gym
+    """The world and the planner of ``run``, ``serve`` and ``view`` from the shared options;
+    every mistake in them fails here, before the first episode, as ``SystemExit("error:
+    ...")`` (one line, exit status 2)."""
+    from mppi_gym.envs.builder import BuildError, build_world_and_planner
 
-    from mppi_gym.agents import MPPIAgent
-    from mppi_gym.engines import engine_class, resolve_engine
-    from mppi_gym.settings import replace_from_strings
+    def realtime_budget(task: Any, engine: str, settings: Any) -> Any:
+        # Real time plans less rather than late: a rollout budget that follows the rate.
+        rate = args.rate if args.rate is not None else 1.0 / task.control_dt
+        settings, line = realtime_rollout_budget(engine, settings, rate)
+        print(f"real time: {line}", file=sys.stderr)
+        return settings
 
+    given = {item.partition("=")[0].strip() for item in args.engine_option}
+    tune = (realtime_budget if getattr(args, "realtime", False) and "budget_ms" not in given
+            else None)
     try:
-        env = gym.make(args.id, **args.env_kwargs)
-    except (TypeError, ValueError, FileNotFoundError) as err:  # a bad --env-kwarg
-        raise SystemExit(f"error: {args.id}: {err}") from None
-    try:
-        # Options checked only where an episode is drawn (e.g. obstacles that cannot be placed)
-        # fail now, not after the planner is built; the first episode resets with this seed
-        # again, so it is the same episode.
-        env.reset(seed=args.seed)
-    except (TypeError, ValueError, RuntimeError) as err:
-        env.close()
-        raise SystemExit(f"error: {args.id}: reset(seed={args.seed}) failed with these "
-                         f"options: {err}") from None
-    task = env.unwrapped.task  # type: ignore[attr-defined]
-    try:  # the planner's copies only: the world keeps its own model
-        task.planner = replace_from_strings(task.planner, args.planner_option)
-    except ValueError as err:
-        env.close()
-        raise SystemExit(f"error: --planner-option: {err}") from None
-    overrides: dict[str, Any] = {"seed": args.seed}
-    if args.samples is not None:
-        overrides["num_samples"] = args.samples
-    if args.horizon is not None:
-        overrides["horizon"] = args.horizon
-    try:
-        config = dataclasses.replace(task.mppi, **overrides)
-        engine = resolve_engine(args.engine)
-        engine_class(engine)  # ImportError where the engine's optional packages are missing
-        settings = replace_from_strings(task.planner.engine(engine), args.engine_option)
-        given = {item.partition("=")[0].strip() for item in args.engine_option}
-        if getattr(args, "realtime", False) and "budget_ms" not in given:
-            # Real time plans less rather than late: a rollout budget that follows the rate.
-            rate = args.rate if args.rate is not None else 1.0 / task.control_dt
-            settings, line = realtime_rollout_budget(engine, settings, rate)
-            print(f"real time: {line}", file=sys.stderr)
-        name = getattr(args, "planner", "mppi")
-        rule = planner_settings_from_strings(name, getattr(args, "planner_setting", []))
-        cls = MPPIAgent if name == "mppi" else planner_class(name)
-        agent = cls(task, config, engine=engine, settings=settings, planner_settings=rule)
-    except (TypeError, ValueError, ImportError) as err:
-        env.close()
+        return build_world_and_planner(
+            args.id, env_kwargs=args.env_kwargs, seed=args.seed,
+            task_planner_options=args.planner_option, planner=args.planner,
+            planner_settings=args.planner_setting, engine=args.engine,
+            engine_options=args.engine_option, num_samples=args.samples,
+            horizon=args.horizon, tune_engine_settings=tune)
+    except BuildError as err:
         raise SystemExit(f"error: {err}") from None
-    return env, agent
-
-
-def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--planner NAME`` and ``--planner-setting KEY=VALUE``: which sampling planner plans."""
-    parser.add_argument("--planner", default="mppi", choices=list(PLANNERS),
-                        help="the sampling planner: mppi (the paper's), ps (predictive "
-                             "sampling), cem (cross-entropy), annealed (DIAL-MPC-style), "
-                             "risk (risk-aware MPPI over the randomized variants)")
-    parser.add_argument("--planner-setting", action="append", default=[], metavar="KEY=VALUE",
-                        help="a field of the planner's settings, e.g. elite_fraction=0.2 for "
-                             "cem (see mppi_gym.planners)")
 
 
 class _Episodes:
@@ -257,35 +218,36 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run MPPI on a task and summarize the episodes")
     run.add_argument("id", help="task id, e.g. mppi_gym/PointNav-v0 (see `mppi-gym list`)")
-    run.add_argument("--engine", default="auto", choices=ENGINE_CHOICES,
-                     help="rollout engine; auto = warp on a CUDA GPU, else mujoco")
-    run.add_argument("--samples", type=int, default=None, help="K rollouts (task default)")
-    run.add_argument("--horizon", type=int, default=None, help="T control steps (task default)")
     run.add_argument("--episodes", type=positive_int, default=10)
-    run.add_argument("--seed", type=non_negative_int, default=0, help="episode i uses seed + i")
     run.add_argument("--json", default=None, type=output_path, metavar="PATH",
                      help="write the results as JSON (checked first, rewritten after every "
                           "episode)")
-    run.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
-                     help="passed to gym.make, e.g. goal_pose=2 (VALUE as a Python literal)")
-    run.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
-                     help="a field of the engine's settings over the task's, e.g. "
-                          "iterations=4 or device=cpu for warp (see mppi_gym.settings)")
-    run.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
-                     help="a field of the task's PlannerSettings over its own, e.g. "
-                          "substeps=1 (the planner's physics steps per control step) or "
-                          "options.iterations=4 (one MjOption field of its model copies)")
-    add_planner_arguments(run)
+    add_shared_arguments(run)
     add_realtime_arguments(run)
     add_viewer_arguments(run)
     run.set_defaults(func=cmd_run)
-    add_serve_command(sub, _world_and_agent)
-    add_bench_command(sub)
-    add_profile_command(sub)
-    add_soak_command(sub)
-    add_eval_command(sub)
-    add_reproduce_command(sub)
-    add_view_command(sub, _world_and_agent)
+    add_shared_arguments(add_serve_command(sub, _world_and_agent),
+                         dataclasses.replace(ALL, seed_help="the planner's seed (and the "
+                                             "warm-up episode's)"))
+    add_shared_arguments(add_view_command(sub, _world_and_agent))
+    for command in add_eval_command(sub):  # eval and compare: --agent names the planner
+        add_shared_arguments(command, Shared(
+            planner=False, planner_settings="qualified",
+            seed_help="episode i uses seed + i; also the planners' and the random agent's "
+                      "seed"))
+    add_shared_arguments(add_soak_command(sub), Shared(planner=False, planner_settings="",
+                                                       planner_options=False))
+    add_shared_arguments(add_profile_command(sub), Shared(  # warp only, one K
+        engine=False, horizon=False, samples_default=1024, planner=False,
+        planner_settings="", planner_options=False, env_kwargs=False,
+        seed_help="the world's reset and the controls"))
+    add_shared_arguments(add_reproduce_command(sub), Shared(  # each row has its own world
+        horizon=False, seed=False, engine_options=False, planner=False, planner_settings="",
+        planner_options=False, env_kwargs=False))
+    add_shared_arguments(add_bench_command(sub), Shared(  # it sweeps engines and Ks itself
+        engine=False, samples=False, horizon=False, engine_options=False, planner=False,
+        planner_settings="", planner_options=False, env_kwargs=False,
+        seed_help="seeds the push variants and the controls (default 0)"))
     return parser
 
 
@@ -296,15 +258,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = argv
-    args.env_kwargs = {}
-    for item in getattr(args, "env_kwarg", []):
-        key, sep, value = item.partition("=")
-        if not sep or not key.isidentifier():
-            parser.error(f"--env-kwarg wants KEY=VALUE, got {item!r}")
-        try:
-            args.env_kwargs[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            args.env_kwargs[key] = value  # a bare word is a string
+    try:
+        args.env_kwargs = env_kwargs(getattr(args, "env_kwarg", []))
+    except ValueError as err:
+        parser.error(str(err))
     try:
         return int(args.func(args))
     except SystemExit as stop:

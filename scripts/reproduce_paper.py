@@ -10,7 +10,9 @@ Writes ``benchmarks/paper/runs/<row>_<engine>.json`` (resumable), ``results.json
 ``RESULTS.md``; see ``mppi_gym.paper.reproduce``.
 """
 
-from mppi_gym.paper.reproduce import main
+import sys
+
+from mppi_gym.cli import main
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(["reproduce", *sys.argv[1:]]))

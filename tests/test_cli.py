@@ -6,13 +6,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
 import pytest
 
 from mppi_gym.agents import MPPIConfig
-from mppi_gym.cli import main
+from mppi_gym.cli import build_parser, main
 from mppi_gym.evaluation import episode_differences
 from mppi_gym.reports.report import check_output_path
 from mppi_gym.tasks.panda_push import PushWeights
@@ -329,3 +330,27 @@ def test_point_nav_runs_give_the_committed_results(tmp_path):
                  "--engine", "mujoco", "--json", str(again)]) == 0
     replay = json.loads(again.read_text())["episodes"]
     assert episode_differences(run["episodes"][:1], replay, rtol=0.0, atol=0.0) == []
+
+
+def test_the_shared_options_are_declared_once_and_reach_every_planning_command():
+    # K, T, the engine and the planner's options are spelt and typed alike everywhere: one
+    # group (mppi_gym.cli_args), which serve, view, eval and compare take like run.
+    package = Path(__file__).resolve().parents[1] / "mppi_gym"
+    declared = sorted(str(p.relative_to(package)) for p in package.rglob("*.py")
+                      if re.search(r"add_argument\(\s*\"--(samples|k|horizon|engine-option|"
+                                   r"planner-setting|planner-option|env-kwarg)\"",
+                                   p.read_text()))
+    # bench sweeps several engines, so its --engine-option is ENGINE.KEY=VALUE, and its
+    # --horizon is the T of its --model scenes: options of its own under the same names.
+    assert declared == ["bench/commands.py", "cli_args.py"]
+    parser = build_parser()
+    for argv in (["serve", POINT_NAV[1]], ["view", POINT_NAV[1]], ["run", POINT_NAV[1]]):
+        args = parser.parse_args([*argv, "--planner", "cem", "--planner-setting",
+                                  "elite_fraction=0.2", "--engine-option", "nthread=1",
+                                  "--k", "8"])
+        assert (args.planner, args.planner_setting, args.engine_option, args.samples) == (
+            "cem", ["elite_fraction=0.2"], ["nthread=1"], 8)
+    args = parser.parse_args(["compare", POINT_NAV[1], "--agents", "mppi,cem", "--out", "o",
+                              "--planner-option", "substeps=1", "--samples", "8"])
+    assert (args.planner_option, args.samples) == (["substeps=1"], 8)
+    assert parser.parse_args(["profile", "--json", "p.json"]).samples == 1024

@@ -71,7 +71,7 @@ def test_settings_resolve_per_engine_and_quick():
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("quick")
-    code = reproduce.main(["--quick", "--only", QUICK_ROW, "--engine", "mujoco",
+    code = cli_main(["reproduce", "--quick", "--only", QUICK_ROW, "--engine", "mujoco",
                            "--out", str(out)])
     assert code == 0
     return out
@@ -108,11 +108,11 @@ def test_a_second_invocation_keeps_the_row_and_a_stale_one_is_made_again(quick_o
         raise AssertionError("run_episodes was called")
 
     monkeypatch.setattr("mppi_gym.evaluation.run_episodes", fail)
-    assert reproduce.main(["--quick", "--only", QUICK_ROW, "--engine", "mujoco",
+    assert cli_main(["reproduce", "--quick", "--only", QUICK_ROW, "--engine", "mujoco",
                            "--out", str(out)]) == 0
     assert path.read_text() == before
     with pytest.raises(AssertionError, match="run_episodes was called"):
-        reproduce.main(["--quick", "--only", QUICK_ROW, "--engine", "mujoco", "--out",
+        cli_main(["reproduce", "--quick", "--only", QUICK_ROW, "--engine", "mujoco", "--out",
                         str(out), "--force"])
     stale = json.loads(before)
     stale["config"]["num_samples"] = 17
@@ -121,7 +121,7 @@ def test_a_second_invocation_keeps_the_row_and_a_stale_one_is_made_again(quick_o
     line = lines_of(results)[(QUICK_ROW, "mujoco")]
     assert line["status"] == "stale" and "K 17 != 16" in line["reasons"]
     with pytest.raises(AssertionError, match="run_episodes was called"):
-        reproduce.main(["--quick", "--only", QUICK_ROW, "--engine", "mujoco", "--out",
+        cli_main(["reproduce", "--quick", "--only", QUICK_ROW, "--engine", "mujoco", "--out",
                         str(out)])
 
 
@@ -129,7 +129,7 @@ def test_the_tables_are_the_same_for_the_same_runs(quick_out, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(quick_out, out)
     first = (out / "RESULTS.md").read_text(), (out / "results.json").read_text()
-    assert reproduce.main(["--report", "--quick", "--out", str(out)]) == 0
+    assert cli_main(["reproduce", "--report", "--quick", "--out", str(out)]) == 0
     assert ((out / "RESULTS.md").read_text(), (out / "results.json").read_text()) == first
 
 
@@ -160,7 +160,7 @@ def test_import_refuses_a_run_with_other_settings_and_writes_nothing(tmp_path, c
     record.update(complete=False, episodes=record["episodes"][:3])
     partial = tmp_path / "partial.json"
     partial.write_text(json.dumps(record))
-    code = reproduce.main(["--import", str(source), "--import", str(partial),
+    code = cli_main(["reproduce", "--import", str(source), "--import", str(partial),
                            "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2
@@ -176,13 +176,13 @@ def test_import_refuses_a_run_with_other_settings_and_writes_nothing(tmp_path, c
 def test_import_with_dry_run_checks_and_writes_nothing(tmp_path, capsys):
     source = ROOT / "benchmarks" / "cpu" / "omni_push_box_A_mujoco.json"
     out = tmp_path / "out"
-    assert reproduce.main(["--import", str(source), "--dry-run", "--out", str(out)]) == 0
+    assert cli_main(["reproduce", "--import", str(source), "--dry-run", "--out", str(out)]) == 0
     assert "would import" in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
     stale = json.loads(source.read_text())
     stale["config"]["num_samples"] += 1
     (tmp_path / "stale.json").write_text(json.dumps(stale))
-    assert reproduce.main(["--import", str(tmp_path / "stale.json"), "--dry-run",
+    assert cli_main(["reproduce", "--import", str(tmp_path / "stale.json"), "--dry-run",
                            "--out", str(out)]) == 2
     assert "error: cannot import" in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
@@ -225,7 +225,7 @@ def test_an_unknown_engine_fails_in_one_line(capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: argument --engine: invalid choice")
-    assert reproduce.main(["--only", "nope"]) == 2  # the script's own entry point too
+    assert cli_main(["reproduce", "--only", "nope"]) == 2  # scripts/reproduce_paper.py's too
     assert capsys.readouterr().err.startswith("error: unknown row 'nope'")
 
 

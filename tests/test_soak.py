@@ -13,12 +13,12 @@ from mppi_gym.bench.soak import (
     COMPILE_EVENT,
     CompileCounter,
     SoakThresholds,
-    add_soak_command,
     soak,
     summarize_windows,
     theil_sen,
     window_bounds,
 )
+from mppi_gym.cli import build_parser
 
 SMALL = {"num_samples": 16, "horizon": 6}
 
@@ -160,8 +160,7 @@ def test_a_recompile_after_warmup_is_counted():
 
 
 def test_the_command_parses_and_rejects_bad_values(tmp_path, capsys):
-    parser = argparse.ArgumentParser()
-    add_soak_command(parser.add_subparsers())
+    parser = build_parser()  # soak's own options and the shared ones (mppi_gym.cli_args)
     args = parser.parse_args(["soak", "--json", str(tmp_path / "s.json"), "--engine", "mujoco",
                               "--calls", "500", "--warmup", "100", "--window", "50",
                               "--engine-option", "nthread=1", "--samples", "16"])

@@ -75,7 +75,7 @@ def bench_agent(env_id: str, variant: EngineVariant, k: int, options: RunOptions
     agent = None
     env = None
     try:
-        from mppi_gym.agents import MPPIAgent
+        from mppi_gym.envs.builder import build_planner
 
         task = mppi_gym.make_task(env_id)
         config = agent_config(task.mppi, k, horizon)
@@ -84,7 +84,8 @@ def bench_agent(env_id: str, variant: EngineVariant, k: int, options: RunOptions
                    settings=dataclasses.asdict(settings))
         with memory_probe(row):
             start = time.perf_counter()
-            agent = MPPIAgent(task, config, engine=variant.engine, settings=settings)
+            agent = build_planner(task, engine=variant.engine, engine_settings=settings,
+                                  config=config)
             row["build_s"] = time.perf_counter() - start
             env = gym.make(env_id)
             obs, _ = env.reset(seed=options.seed)

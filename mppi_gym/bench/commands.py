@@ -12,14 +12,15 @@ import dataclasses
 import os
 import shlex
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from mppi_gym.bench.scenes import CONES, PUSH_HORIZON, PUSH_SUBSTEPS
 from mppi_gym.bench.variants import EngineVariant, available_engines
+from mppi_gym.envs.registry import env_id_argument
 from mppi_gym.reports.report import output_path
 from mppi_gym.settings import ENGINE_SETTINGS, replace_from_strings
+from mppi_gym.settings.arguments import non_negative_int, positive_int
 
 EXAMPLES = """\
 examples:
@@ -66,36 +67,6 @@ def _ks(text: str) -> list[int]:
     return ks
 
 
-def _int_at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``minimum``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
-
-    return parse
-
-
-positive_int = _int_at_least(1)
-non_negative_int = _int_at_least(0)
-
-
-def env_id_arg(text: str) -> str:
-    """A registered ``mppi_gym/...`` id; checked now so a typo does not wait for the rollouts."""
-    from mppi_gym.envs.registry import task_spec
-
-    try:
-        task_spec(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-    return text
-
-
 def engine_option(text: str) -> tuple[str, str]:
     """``warp.iterations=5`` -> ("warp", "iterations=5"), checked against WarpSettings."""
     head, sep, value = text.partition("=")
@@ -139,7 +110,8 @@ def variant_spec(text: str) -> tuple[str, str, tuple[str, ...]]:
 
 
 def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``bench`` to the CLI's subparsers (``parser.add_subparsers()``'s result)."""
+    """Add ``bench`` to the CLI's subparsers (``parser.add_subparsers()``'s result); the CLI
+    adds ``--seed`` from the shared options (:mod:`mppi_gym.cli_args`)."""
     p = subparsers.add_parser(
         "bench", help="time the rollout engines and check them against mujoco",
         description=__doc__.split("\n\n")[0], epilog=EXAMPLES,
@@ -176,11 +148,9 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
                    help="timed calls per row (default 20)")
     p.add_argument("--warmup", type=non_negative_int, default=3,
                    help="untimed calls after the first (default 3)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seeds the push variants and the controls (default 0)")
     p.add_argument("--no-check", dest="check", action="store_false",
                    help="skip the equivalence checks against the mujoco engine")
-    p.add_argument("--agent", action="append", default=[], type=env_id_arg, metavar="ENV_ID",
+    p.add_argument("--agent", action="append", default=[], type=env_id_argument, metavar="ENV_ID",
                    help="also time MPPIAgent.act on this registered task")
     p.add_argument("--agent-horizon", type=positive_int, default=None,
                    help="T for --agent (default: the task's)")

@@ -197,9 +197,10 @@ def profile_agent(env_id: str, task: Any, k: int, settings: WarpSettings, repeat
     """Median ms of ``MPPIAgent.act`` and of its stages, the rollout's own stages inside it."""
     import gymnasium as gym
 
-    from mppi_gym.agents.mppi import MPPIAgent
+    from mppi_gym.envs.builder import build_planner
 
-    agent = MPPIAgent(task, agent_config(task.mppi, k), engine="warp", settings=settings)
+    agent = build_planner(task, engine="warp", engine_settings=settings,
+                          config=agent_config(task.mppi, k))
     env = gym.make(env_id)
     try:
         obs, _ = env.reset(seed=seed)
@@ -224,14 +225,14 @@ def start_state(env_id: str, seed: int, steps: int, settings: WarpSettings) -> A
     """The world's state after ``steps`` MPPI steps (task defaults, warp engine) from reset."""
     import gymnasium as gym
 
-    from mppi_gym.agents.mppi import MPPIAgent
     from mppi_gym.engines import State
+    from mppi_gym.envs.builder import build_planner
 
     env = gym.make(env_id)
     task = env.unwrapped.task  # type: ignore[attr-defined]
     obs, _ = env.reset(seed=seed)
     if steps > 0:
-        agent = MPPIAgent(task, engine="warp", settings=settings)
+        agent = build_planner(task, engine="warp", engine_settings=settings)
         for _ in range(steps):
             obs, *_ = env.step(agent.act(obs))
         agent.close()
@@ -257,20 +258,17 @@ def _variant(text: str) -> tuple[str, list[str]]:
     return name, items
 
 
-def add_profile_command(subparsers: Any) -> None:
-    """Add ``profile`` to the CLI's subparsers."""
+def add_profile_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``profile`` to the CLI's subparsers; the CLI adds ``--samples`` (alias ``--k``),
+    ``--seed`` and ``--engine-option`` (WarpSettings fields over the task's, for every variant)
+    from the shared options (:mod:`mppi_gym.cli_args`)."""
     p = subparsers.add_parser(
         "profile", help="where the time of a task's warp rollout and MPPI iteration goes",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="mppi_gym/PandaPush-v0", help="registered task id")
-    p.add_argument("--k", type=int, default=1024, help="K rollouts")
     p.add_argument("--repeats", type=int, default=50)
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--warm-steps", type=int, default=40,
                    help="MPPI steps before the profiled state (40: PandaPush's stick at the block)")
-    p.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="a WarpSettings field over the task's, for every variant "
-                        "(e.g. device=cpu)")
     p.add_argument("--variant", action="append", default=[], type=_variant,
                    metavar="NAME:KEY=VALUE,...",
                    help="also profile the engine with these WarpSettings fields, e.g. "
@@ -281,14 +279,16 @@ def add_profile_command(subparsers: Any) -> None:
     p.add_argument("--json", required=True, type=output_path, metavar="PATH",
                    help="where to write the results (checked first)")
     p.set_defaults(func=cmd_profile)
+    return p
 
 
 def cmd_profile(args: argparse.Namespace) -> int:
     import mppi_gym
     from mppi_gym.engines import engine_class
 
-    if args.k < 1 or args.repeats < 1:
-        raise SystemExit(f"error: --k and --repeats must be >= 1, got {args.k}, {args.repeats}")
+    if args.samples < 1 or args.repeats < 1:
+        raise SystemExit(f"error: --samples and --repeats must be >= 1, got {args.samples}, "
+                         f"{args.repeats}")
     try:
         engine_class("warp")  # ImportError without the gpu extra: say so before any work
         task = mppi_gym.make_task(args.env)
@@ -296,7 +296,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
     except (TypeError, ValueError, ImportError) as err:
         raise SystemExit(f"error: {err}") from None
     doc: dict[str, Any] = {"date": now_utc(), "command": shlex.join(["mppi-gym", *args.argv]),
-                           "machine": machine_info(), "env": args.env, "k": args.k,
+                           "machine": machine_info(), "env": args.env, "k": args.samples,
                            "variants": {}}
     state = start_state(args.env, args.seed, args.warm_steps, base)
     doc["state_qpos"] = np.asarray(state.qpos).tolist()
@@ -304,7 +304,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
                                    for name, items in args.variant]
     for i, (name, settings) in enumerate(variants):
         try:
-            row = profile_engine(task, args.k, settings, state, args.repeats,
+            row = profile_engine(task, args.samples, settings, state, args.repeats,
                                  sections=args.sections and i == 0)
         except Exception as err:  # one bad variant must not lose the others
             row = {"settings": dataclasses.asdict(settings), "error": repr(err)}
@@ -321,7 +321,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
         doc["agent_ms"] = {}
         for name, settings in variants:
             try:
-                doc["agent_ms"][name] = profile_agent(args.env, task, args.k, settings,
+                doc["agent_ms"][name] = profile_agent(args.env, task, args.samples, settings,
                                                       args.repeats, args.seed)
             except Exception as err:
                 doc["agent_ms"][name] = {"error": repr(err)}

@@ -37,8 +37,9 @@ import jax
 import jax.monitoring
 import numpy as np
 
-from mppi_gym.bench.commands import env_id_arg, non_negative_int, positive_int
 from mppi_gym.bench.timing import rss_bytes
+from mppi_gym.envs.registry import env_id_argument
+from mppi_gym.settings.arguments import non_negative_int, positive_int
 
 __all__ = ["COMPILE_EVENT", "TRACE_EVENT", "CompileCounter", "SoakThresholds",
            "add_soak_command", "cmd_soak", "read_rss_mib", "soak", "summarize_windows",
@@ -344,29 +345,21 @@ def _soak_loop(env: Any, agent: Any, doc: dict[str, Any], compiles: CompileCount
 
 
 def add_soak_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``soak`` to the CLI's subparsers (``parser.add_subparsers()``'s result)."""
-    from mppi_gym.engines import ENGINE_CHOICES
+    """Add ``soak`` to the CLI's subparsers (``parser.add_subparsers()``'s result); the CLI
+    adds the shared options (engine, K, T, seed, ...: :mod:`mppi_gym.cli_args`)."""
 
     p = subparsers.add_parser(
         "soak", help="many act calls in an episode loop: memory, act-time drift, recompiles",
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example:\n  mppi-gym soak --env mppi_gym/PointNav-v0 --engine mujoco "
                "--calls 100000 --json benchmarks/soak_point_nav.json")
-    p.add_argument("--env", type=env_id_arg, default="mppi_gym/PointNav-v0",
+    p.add_argument("--env", type=env_id_argument, default="mppi_gym/PointNav-v0",
                    help="registered task id (default mppi_gym/PointNav-v0)")
-    p.add_argument("--engine", default="auto", choices=ENGINE_CHOICES,
-                   help="rollout engine; auto = warp on a CUDA GPU, else mujoco")
     p.add_argument("--calls", type=positive_int, default=100_000, help="act calls (default 1e5)")
     p.add_argument("--warmup", type=non_negative_int, default=1000,
                    help="calls before the checks start (default 1000)")
     p.add_argument("--window", type=positive_int, default=1000,
                    help="calls per window row (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
-    p.add_argument("--samples", type=positive_int, default=None, help="K rollouts (task default)")
-    p.add_argument("--horizon", type=positive_int, default=None, help="T steps (task default)")
-    p.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="a field of the engine's settings over the task's, e.g. nthread=2 "
-                        "for mujoco or device=cpu for warp (see mppi_gym.settings)")
     p.add_argument("--max-rss-growth", type=float, default=SoakThresholds.rss_growth_pct,
                    metavar="PCT", help="RSS growth limit after warm-up (default 5)")
     p.add_argument("--max-act-trend", type=float, default=SoakThresholds.act_trend_pct,
@@ -388,7 +381,7 @@ def cmd_soak(args: argparse.Namespace) -> int:
         check_soak_args(args.calls, args.warmup, args.window)
         doc = soak(args.env, engine=args.engine, calls=args.calls, seed=args.seed,
                    warmup_calls=args.warmup, window=args.window,
-                   engine_options=args.engine_option,
+                   engine_options=args.engine_option, env_kwargs=args.env_kwargs,
                    thresholds=thresholds, json_path=args.json, command=command,
                    echo=lambda line: print(line, flush=True), **config)
     except (TypeError, ValueError) as err:

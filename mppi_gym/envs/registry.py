@@ -19,8 +19,8 @@ if TYPE_CHECKING:
     from mppi_gym.agents.mppi import MPPIAgent
     from mppi_gym.tasks.base import Task
 
-__all__ = ["TASKS", "TaskSpec", "build_task", "make_agent", "make_task", "register_tasks",
-           "resolve_task_class", "task_options", "task_spec"]
+__all__ = ["TASKS", "TaskSpec", "build_task", "env_id_argument", "make_agent", "make_task",
+           "register_tasks", "resolve_task_class", "task_options", "task_spec"]
 
 ENTRY_POINT = "mppi_gym.envs.task_env:TaskEnv"
 
@@ -78,6 +78,18 @@ def task_spec(env_id: str) -> TaskSpec:
             return spec
     raise ValueError(f"unknown task id {env_id!r}; registered ids: "
                      f"{', '.join(s.id for s in TASKS)} (see `mppi-gym list`)")
+
+
+def env_id_argument(text: str) -> str:
+    """An argparse type: a registered ``mppi_gym/...`` id, checked when the command line is read
+    so that a typo does not wait for a world to be built."""
+    import argparse
+
+    try:
+        task_spec(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 def resolve_task_class(task: type[Task] | str) -> type[Task]:
@@ -141,6 +153,7 @@ def make_agent(env: gym.Env | str, *, engine: str = "auto", settings: Any = None
             ``num_samples=1024``.
     """
     from mppi_gym.agents.mppi import MPPIAgent
+    from mppi_gym.envs.builder import build_planner
 
     task: Task | None
     if isinstance(env, str):
@@ -151,4 +164,6 @@ def make_agent(env: gym.Env | str, *, engine: str = "auto", settings: Any = None
             raise TypeError(f"{env!r} is not an mppi_gym world (it has no task); pass a "
                             "registered id or an env made with gym.make('mppi_gym/...')")
     mppi = dataclasses.replace(task.mppi, **config) if config else task.mppi
-    return MPPIAgent(task, mppi, engine=engine, settings=settings)
+    agent = build_planner(task, engine=engine, engine_settings=settings, config=mppi)
+    assert isinstance(agent, MPPIAgent)
+    return agent

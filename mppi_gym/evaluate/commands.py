@@ -33,10 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from mppi_gym.bench.commands import env_id_arg, non_negative_int, positive_int
-from mppi_gym.engines import ENGINE_CHOICES
+from mppi_gym.envs.registry import env_id_argument
 from mppi_gym.evaluate.plots import AgentRun, plot_all, time_to_success
 from mppi_gym.reports.report import check_output_path, mean_std
+from mppi_gym.settings.arguments import non_negative_int, positive_int
 
 __all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
            "summary_table"]
@@ -73,33 +73,20 @@ def _agent_spec(text: str) -> list[Any]:
 
 
 def _options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("id", type=env_id_arg,
+    p.add_argument("id", type=env_id_argument,
                    help="task id, e.g. mppi_gym/PointNav-v0 (see `mppi-gym list`)")
     p.add_argument("--out", required=True, type=output_dir, metavar="DIR",
                    help="folder for episodes.json, the plots and the videos")
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per agent")
-    p.add_argument("--seed", type=non_negative_int, default=0,
-                   help="episode i uses seed + i; also MPPI's and the random agent's seed")
     p.add_argument("--video", type=non_negative_int, default=0, metavar="K",
                    help="MP4s of the first K episodes of each agent (offscreen GL)")
     p.add_argument("--json", action="store_true",
                    help="the summaries as JSON on stdout, no table and no progress bar")
-    p.add_argument("--engine", default="auto", choices=ENGINE_CHOICES,
-                   help="MPPI's rollout engine; auto = warp on a CUDA GPU, else mujoco")
-    p.add_argument("--samples", type=positive_int, default=None, help="MPPI's K (task default)")
-    p.add_argument("--horizon", type=positive_int, default=None, help="MPPI's T (task default)")
-    p.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="a field of MPPI's engine settings over the task's, e.g. nthread=1")
-    p.add_argument("--planner-setting", action="append", default=[],
-                   metavar="PLANNER.KEY=VALUE",
-                   help="a field of one planner agent's settings, e.g. "
-                        "cem.elite_fraction=0.2 (see mppi_gym.planners)")
-    p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
-                   help="passed to gym.make, e.g. goal_pose=2 (VALUE as a Python literal)")
 
 
-def add_eval_command(subparsers: Any) -> None:
-    """Add ``eval`` and ``compare`` to the CLI's subparsers."""
+def add_eval_command(subparsers: Any) -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    """Add ``eval`` and ``compare`` to the CLI's subparsers; the CLI adds the shared options
+    (engine, K, T, seed, ...: :mod:`mppi_gym.cli_args`) to both returned parsers."""
     forms = ("a sampling planner (mppi, ps, cem, annealed, risk), random, sb3:PATH, "
              "sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH")
     examples = "examples:\n" + __doc__.split("\n\n")[1]
@@ -119,6 +106,7 @@ def add_eval_command(subparsers: Any) -> None:
                    help=f"comma list of {forms}")
     _options(c)
     c.set_defaults(func=cmd_eval)
+    return p, c
 
 
 # --------------------------------------------------------------------------- records, table
@@ -207,34 +195,28 @@ def _check_extras(video: bool) -> None:
 
 
 def _world(args: argparse.Namespace) -> Any:
-    import gymnasium as gym
+    from mppi_gym.envs.builder import BuildError, make_world
 
     kwargs = dict(args.env_kwargs)
     if args.video:
         kwargs["render_mode"] = "rgb_array"
     try:
-        env = gym.make(args.id, **kwargs)
-    except (TypeError, ValueError, FileNotFoundError) as err:  # a bad --env-kwarg
-        raise SystemExit(f"error: {args.id}: {err}") from None
-    try:  # options checked only when an episode is drawn fail now
-        env.reset(seed=args.seed)
-    except (TypeError, ValueError, RuntimeError) as err:
-        env.close()
-        raise SystemExit(f"error: {args.id}: reset(seed={args.seed}) failed with these "
-                         f"options: {err}") from None
-    return env
+        return make_world(args.id, env_kwargs=kwargs, seed=args.seed)
+    except BuildError as err:
+        raise SystemExit(f"error: {err}") from None
 
 
 def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     """The world and the agents; every mistake found here is ``SystemExit("error: ...")``."""
     from mppi_gym.evaluate.loading import PLANNER_KINDS, AgentOptions, load_agent
     from mppi_gym.evaluate.video import check_rendering, prepare_offscreen_gl, release_renderer
+    from mppi_gym.settings import replace_from_strings
 
     if not any(s.kind in PLANNER_KINDS for s in args.agents) and (
             args.samples is not None or args.horizon is not None or args.engine_option
-            or args.planner_setting):
-        raise SystemExit("error: --samples, --horizon, --engine-option and --planner-setting "
-                         "set a sampling planner, and no agent is one "
+            or args.planner_setting or args.planner_option):
+        raise SystemExit("error: --samples, --horizon, --engine-option, --planner-setting and "
+                         "--planner-option set a sampling planner, and no agent is one "
                          f"({', '.join(PLANNER_KINDS)})")
     _check_extras(bool(args.video))
     if args.video:
@@ -243,6 +225,12 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
         except ValueError as err:
             raise SystemExit(f"error: {err}") from None
     env = _world(args)
+    try:  # the planners' model copies only (every planner agent's alike): the world keeps its own
+        task = env.unwrapped.task
+        task.planner = replace_from_strings(task.planner, args.planner_option)
+    except ValueError as err:
+        env.close()
+        raise SystemExit(f"error: --planner-option: {err}") from None
     options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
                            engine_options=tuple(args.engine_option),
                            planner_settings=tuple(args.planner_setting), seed=args.seed)

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from mppi_gym.agents.baselines import ALGORITHMS, METADATA_KEY, stats_path
-from mppi_gym.planners import PLANNERS, planner_class, planner_settings_from_strings
+from mppi_gym.planners import PLANNERS
 
 __all__ = ["AGENT_KINDS", "AgentOptions", "AgentSpec", "LoadedAgent", "RandomPolicy",
            "load_agent", "parse_agent_spec", "parse_agent_specs", "sb3_algorithm"]
@@ -299,26 +299,18 @@ def _load_brax(spec: AgentSpec, env: gym.Env) -> LoadedAgent:
 
 
 def _load_planner(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> LoadedAgent:
-    from mppi_gym.agents.mppi import MPPIAgent
-    from mppi_gym.engines import engine_class, resolve_engine
-    from mppi_gym.settings import replace_from_strings
+    from mppi_gym.envs.builder import build_planner
 
     task = getattr(env.unwrapped, "task", None)
     if task is None:
         raise ValueError(f"agent {spec.kind!r} needs an mppi_gym world (with a task), got "
                          f"{env!r}")
-    overrides: dict[str, Any] = {"seed": options.seed}
-    if options.num_samples is not None:
-        overrides["num_samples"] = options.num_samples
-    if options.horizon is not None:
-        overrides["horizon"] = options.horizon
-    config = dataclasses.replace(task.mppi, **overrides)
-    engine = resolve_engine(options.engine)
-    engine_class(engine)  # ImportError where the engine's optional packages are missing
-    settings = replace_from_strings(task.planner.engine(engine), list(options.engine_options))
-    rule = planner_settings_from_strings(spec.kind, options.settings_of(spec.kind))
-    cls = MPPIAgent if spec.kind == "mppi" else planner_class(spec.kind)
-    agent = cls(task, config, engine=engine, settings=settings, planner_settings=rule)
+    agent = build_planner(task, planner=spec.kind,
+                          planner_settings=options.settings_of(spec.kind),
+                          engine=options.engine, engine_options=options.engine_options,
+                          num_samples=options.num_samples, horizon=options.horizon,
+                          seed=options.seed)
+    rule: Any = agent.planner_settings
     engine_settings: Any = agent.engine.settings  # a frozen dataclass of that engine
     return LoadedAgent(spec, agent, {
         "planner": {"name": spec.kind, "settings": dataclasses.asdict(rule)},

@@ -11,7 +11,6 @@ continued in the middle).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -63,12 +62,10 @@ def _build(s: RunSettings) -> tuple[Any, Any, dict[str, Any]]:
                                     env_kwargs=dict(s.env_kwargs), max_episode_steps=cap,
                                     fabrics=agent.settings, solver_ms=None)
         else:
-            from mppi_gym.agents import MPPIAgent
+            from mppi_gym.envs.builder import build_planner
 
-            config = dataclasses.replace(task.mppi, num_samples=s.samples, horizon=s.horizon,
-                                         seed=s.seed)
-            agent = MPPIAgent(task, config, engine=s.engine,
-                              settings=task.planner.engine(s.engine))
+            agent = build_planner(task, engine=s.engine, num_samples=s.samples,
+                                  horizon=s.horizon, seed=s.seed)
             fields = run_record(s.env_id, dict(s.env_kwargs), agent, [])
     except BaseException:
         env.close()

@@ -27,19 +27,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from mppi_gym.bench.commands import positive_int
-from mppi_gym.engines import ENGINE_CHOICES
 from mppi_gym.reports.report import check_output_path, write_json
 
-__all__ = ["DEFAULT_OUT", "add_reproduce_command", "cmd_reproduce", "main"]
+__all__ = ["DEFAULT_OUT", "add_reproduce_command", "cmd_reproduce"]
 
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "paper"
 HEADER_COMMAND = "mppi-gym reproduce"
 
 
 def _options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--engine", default="auto", choices=ENGINE_CHOICES,
-                   help="MPPI's rollout engine; auto = warp on a CUDA GPU, else mujoco")
     p.add_argument("--only", default=None, metavar="LIST",
                    help="comma list of rows (keys, e.g. 1_point_nav) or experiments (e.g. 5)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -47,8 +43,6 @@ def _options(p: argparse.ArgumentParser) -> None:
                         "with --quick a new temporary folder)")
     p.add_argument("--quick", action="store_true",
                    help="smoke check: 2 episodes, K 16, 30-step episodes per row")
-    p.add_argument("--samples", type=positive_int, default=None, metavar="K",
-                   help="K for every MPPI row instead of the row's (file <row>_<engine>_k<K>)")
     p.add_argument("--force", action="store_true",
                    help="make (or import) a row's run even where a valid one is there")
     p.add_argument("--import", dest="imports", action="append", default=[], metavar="PATH",
@@ -60,8 +54,10 @@ def _options(p: argparse.ArgumentParser) -> None:
                    help="say what each row would do (keep, run, skip) and write nothing")
 
 
-def add_reproduce_command(subparsers: Any) -> None:
-    """Add ``reproduce`` to the CLI's subparsers."""
+def add_reproduce_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``reproduce`` to the CLI's subparsers; the CLI adds ``--engine`` and ``--samples``
+    (K for every MPPI row instead of the row's, in ``<row>_<engine>_k<K>.json``) from the
+    shared options (:mod:`mppi_gym.cli_args`)."""
     p = subparsers.add_parser(
         "reproduce", help="run the paper's experiments and write their tables",
         description="Run every experiment of the paper that has a task (resumable), or "
@@ -70,6 +66,7 @@ def add_reproduce_command(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _options(p)
     p.set_defaults(func=cmd_reproduce)
+    return p
 
 
 def _fail(message: str) -> NoReturn:
@@ -181,6 +178,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     if args.report and (args.imports or args.force):
         _fail("--report writes the tables only; it takes no --import or --force")
+    if args.samples is not None and args.samples < 1:
+        _fail(f"--samples must be >= 1, got {args.samples}")
     try:
         rows = find_rows(args.only)
         engine = resolve_engine(args.engine)
@@ -217,25 +216,3 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for line in errors:
         print(line, file=sys.stderr)
     return code or (2 if errors else 0)
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"error: {message} (see `{self.prog} --help`)\n")
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``scripts/reproduce_paper.py``: the same command outside ``mppi-gym``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = _Parser(prog="reproduce_paper.py", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    _options(parser)
-    args = parser.parse_args(argv)
-    args.argv = ["reproduce", *argv]
-    try:
-        return cmd_reproduce(args)
-    except SystemExit as stop:
-        if isinstance(stop.code, str):
-            print(stop.code, file=sys.stderr)
-            return 2
-        raise

@@ -24,18 +24,9 @@ from mppi_gym.realtime.planners import (
     RealtimeSettings,
 )
 from mppi_gym.realtime.stats import EpisodeRecord, summarize_realtime
+from mppi_gym.settings.arguments import positive_float
 
 __all__ = ["add_realtime_arguments", "add_serve_command", "realtime_table", "run_realtime"]
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
 
 
 def add_realtime_arguments(run: argparse.ArgumentParser) -> None:
@@ -45,12 +36,12 @@ def add_realtime_arguments(run: argparse.ArgumentParser) -> None:
                        help="step the world in wall-clock time while MPPI plans in its own "
                             "thread; the world plays the newest plan by time and brakes "
                             "without one")
-    group.add_argument("--rate", type=_positive_float, default=None, metavar="HZ",
+    group.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
                        help="planner rate (default: once per control step of the task)")
-    group.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+    group.add_argument("--duration", type=positive_float, default=None, metavar="S",
                        help="run episodes until S seconds have passed (the last one ends "
                             "by itself) instead of --episodes")
-    group.add_argument("--plan-timeout", type=_positive_float, default=None, metavar="S",
+    group.add_argument("--plan-timeout", type=positive_float, default=None, metavar="S",
                        help="brake when no plan has come for S seconds (default: 5 planner "
                             "periods)")
 
@@ -186,11 +177,12 @@ def run_realtime(args: argparse.Namespace, env: Any, agent: Any,
 
 
 def add_serve_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
-                                                          tuple[Any, Any]]) -> None:
+                                                          tuple[Any, Any]]
+                      ) -> argparse.ArgumentParser:
     """Register ``mppi-gym serve``; ``world_and_agent(args)`` is the CLI's builder of
-    ``run`` (the same arguments and checks), whose world only warms the planner up."""
-    from mppi_gym.bench.commands import non_negative_int, positive_int
-    from mppi_gym.engines import ENGINE_CHOICES
+    ``run`` (the same shared options, which the CLI adds to the returned parser, and the same
+    checks), whose world only warms the planner up."""
+    from mppi_gym.settings.arguments import positive_int
 
     serve = sub.add_parser(
         "serve", help="serve MPPI on a task over ZeroMQ for a robot process (the bridge)",
@@ -199,20 +191,12 @@ def add_serve_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
     serve.add_argument("id", help="task id, e.g. mppi_gym/PointNav-v0")
     serve.add_argument("--bind", default="tcp://127.0.0.1:5555", metavar="ADDR",
                        help="ZeroMQ endpoint (default tcp://127.0.0.1:5555)")
-    serve.add_argument("--engine", default="auto", choices=ENGINE_CHOICES)
-    serve.add_argument("--samples", type=int, default=None, help="K rollouts (task default)")
-    serve.add_argument("--horizon", type=int, default=None, help="T (task default)")
-    serve.add_argument("--seed", type=non_negative_int, default=0,
-                       help="the planner's seed (and the warm-up episode's)")
-    serve.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
-    serve.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE")
-    serve.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
-                          help="a PlannerSettings field over the task's, e.g. substeps=1")
     serve.add_argument("--max-message-bytes", type=positive_int, default=1 << 20,
                        help="longer requests get a too_large error reply")
-    serve.add_argument("--idle-reset", type=_positive_float, default=1.0, metavar="S",
+    serve.add_argument("--idle-reset", type=positive_float, default=1.0, metavar="S",
                        help="forget the warm start after S s without a plan request")
     serve.set_defaults(func=lambda args: cmd_serve(args, world_and_agent))
+    return serve
 
 
 def cmd_serve(args: argparse.Namespace,

@@ -32,11 +32,11 @@ def port_number(text: str) -> int:
 
 
 def add_view_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
-                                                         tuple[Any, Any]]) -> None:
+                                                         tuple[Any, Any]]
+                     ) -> argparse.ArgumentParser:
     """Register ``mppi-gym view``; ``world_and_agent(args)`` is the CLI's builder of ``run``
-    (the same arguments and checks)."""
-    from mppi_gym.bench.commands import non_negative_int
-    from mppi_gym.engines import ENGINE_CHOICES
+    (the same shared options, which the CLI adds to the returned parser, and checks)."""
+    from mppi_gym.settings.arguments import non_negative_int
 
     view = sub.add_parser(
         "view", help="watch MPPI live in a web viewer (or MuJoCo's, --desktop)",
@@ -47,15 +47,6 @@ def add_view_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
                     "Ctrl-C stops. Needs the viewer extra: pip install -e '.[viewer]'.",
         epilog="example: mppi-gym view mppi_gym/PointNav-v0 --samples 64 --port 8080")
     view.add_argument("id", help="task id, e.g. mppi_gym/PointNav-v0 (see `mppi-gym list`)")
-    view.add_argument("--engine", default="auto", choices=ENGINE_CHOICES)
-    view.add_argument("--samples", type=int, default=None, help="K rollouts (task default)")
-    view.add_argument("--horizon", type=int, default=None, help="T (task default)")
-    view.add_argument("--seed", type=non_negative_int, default=0,
-                      help="episode i uses seed + i")
-    view.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
-    view.add_argument("--engine-option", action="append", default=[], metavar="KEY=VALUE")
-    view.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
-                         help="a PlannerSettings field over the task's, e.g. substeps=1")
     view.add_argument("--host", default="127.0.0.1",
                       help="where to serve the page (default 127.0.0.1; 0.0.0.0: every "
                            "interface)")
@@ -70,6 +61,7 @@ def add_view_command(sub: Any, world_and_agent: Callable[[argparse.Namespace],
                       help="MuJoCo's own viewer (mujoco.viewer.launch_passive) instead of the "
                            "web page; needs a display")
     view.set_defaults(func=lambda args: cmd_view(args, world_and_agent))
+    return view
 
 
 def _refuse(err: BaseException) -> SystemExit:
