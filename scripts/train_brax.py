@@ -34,34 +34,19 @@ import sys
 import time
 from typing import Any
 
-import gymnasium as gym
 import jax
 
 import mppi_gym  # noqa: F401 - registers the ids
 from mppi_gym.agents.brax_ppo import REWARDS, PPOConfig, TaskBraxEnv, save_policy, train_ppo
 from mppi_gym.agents.sb3_features import FEATURE_MAPS
+from mppi_gym.evaluate.brax_training import (
+    layer_sizes,
+    shaped_reward_weights,
+    steps_per_s_after_compile,
+    weight_item,
+)
 from mppi_gym.evaluation import results_record, run_episodes
 from mppi_gym.reports.report import write_report
-
-
-def _layers(text: str) -> tuple[int, ...]:
-    try:
-        sizes = tuple(int(n) for n in text.split(",") if n.strip())
-    except ValueError:
-        sizes = ()
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"expected layer sizes like 64,64, got {text!r}")
-    return sizes
-
-
-def _weight(text: str) -> tuple[str, float]:
-    key, sep, value = text.partition("=")
-    try:
-        if not sep or not key.isidentifier():
-            raise ValueError
-        return key, float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the policy's feature map (default: the raw observation)")
     p.add_argument("--shaping-gamma", type=float, default=None,
                    help="the shaped reward's potential discount (default: --discounting)")
-    p.add_argument("--reward-weight", type=_weight, action="append", default=[],
+    p.add_argument("--reward-weight", type=weight_item, action="append", default=[],
                    metavar="KEY=VALUE", help="a shaped-reward weight over the task's, e.g. "
                    "contact=10 (repeatable), as train_sb3.py takes it")
     p.add_argument("--timesteps", type=int, default=d.num_timesteps)
@@ -95,9 +80,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="gradient clipping (default: none)")
     p.add_argument("--no-normalize-observations", action="store_true",
                    help="feed the policy unnormalised inputs")
-    p.add_argument("--policy-layers", type=_layers, default=d.policy_hidden_layer_sizes,
+    p.add_argument("--policy-layers", type=layer_sizes, default=d.policy_hidden_layer_sizes,
                    help="policy hidden layers, e.g. 64,64")
-    p.add_argument("--value-layers", type=_layers, default=d.value_hidden_layer_sizes,
+    p.add_argument("--value-layers", type=layer_sizes, default=d.value_hidden_layer_sizes,
                    help="value hidden layers, e.g. 128,128")
     p.add_argument("--num-evals", type=int, default=d.num_evals,
                    help="Brax evaluations (learning-curve points, the first at step 0)")
@@ -134,15 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     if overrides and args.reward != "shaped":
         p.error(f"--reward-weight {overrides} needs --reward shaped")
     if args.reward == "shaped":
-        world: Any = gym.make(args.id, reward="shaped")  # the task's weights, as SB3 takes them
-        weights = world.unwrapped.reward_weights
-        world.close()
-        names = {f.name for f in dataclasses.fields(weights)} - {"gamma"}
-        if set(overrides) - names:
-            p.error(f"unknown shaped-reward weights {sorted(set(overrides) - names)} for "
-                    f"{args.id}; its weights: {sorted(names)}")
         try:
-            weights = dataclasses.replace(weights, **overrides, gamma=shaping_gamma)
+            weights = shaped_reward_weights(args.id, overrides, shaping_gamma)
         except ValueError as err:
             p.error(str(err))
     start = time.perf_counter()
@@ -170,12 +148,6 @@ def main(argv: list[str] | None = None) -> int:
     eval_start = time.perf_counter()
     results = run_episodes(args.id, policy, args.episodes, seed=0)
     eval_s = time.perf_counter() - eval_start
-    # Steps/s after the first evaluation (compilation and the step-0 evaluation excluded).
-    later = [r for r in progress if r["step"] > 0]
-    sps_compiled = ((later[-1]["step"] - progress[0]["step"])
-                    / (later[-1]["wall_s"] - progress[0]["wall_s"])
-                    if later and progress and later[-1]["wall_s"] > progress[0]["wall_s"]
-                    else None)
     record = results_record(
         args.id, results, policy="brax PPO (MJX)", config=dataclasses.asdict(config),
         reward=args.reward, features=args.features,
@@ -185,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         devices=[str(device) for device in jax.devices()], backend=jax.default_backend(),
         train_steps=steps, setup_s=setup_s, train_s=train_s,
         train_steps_per_s=steps / train_s if train_s > 0 else None,
-        train_steps_per_s_after_compile=sps_compiled,
+        train_steps_per_s_after_compile=steps_per_s_after_compile(progress),
         stopped_on_wall_budget=bool(metrics["training/stopped_on_wall_budget"]),
         max_wall_s=args.max_wall_s, eval_s=eval_s, progress=progress, final_metrics=metrics)
     summary = record["summary"]

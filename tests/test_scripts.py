@@ -45,12 +45,14 @@ def test_train_brax_reports_like_the_mppi_runs(tmp_path):
 
 
 def test_rl_results_keeps_start_poses_apart(tmp_path):
+    from mppi_gym.evaluate.rl_results import folder_of
+
     results = _load("rl_results")
     box = "mppi_gym/OmniPushBox-v0"
-    assert results.folder_of(box, {"reward": "shaped", "reward_weights": {}}) == "omni_push_box"
-    assert results.folder_of(box, {"start": "B", "reward": "shaped"}) == "omni_push_box_B"
+    assert folder_of(box, {"reward": "shaped", "reward_weights": {}}) == "omni_push_box"
+    assert folder_of(box, {"start": "B", "reward": "shaped"}) == "omni_push_box_B"
     with pytest.raises(SystemExit, match=r"no folder in TASKS for .*start='C'"):
-        results.folder_of(box, {"start": "C"})
+        folder_of(box, {"start": "C"})
     # a compare run in the wrong folder: its options are not the folder's
     (tmp_path / "omni_push_box_B").mkdir()
     (tmp_path / "omni_push_box_B" / "episodes.json").write_text(json.dumps(
