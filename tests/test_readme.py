@@ -101,3 +101,33 @@ def test_each_task_module_states_its_observation_sizes(env_id):
     if task.scene_dim:
         actual["scene"] = task.scene_dim
     assert (int(match.group(1)), stated) == (task.obs_dim, actual)
+
+
+def layout_block() -> str:
+    text = README.read_text()
+    section = text[text.index("## Layout"):]
+    match = re.search(r"```\n(.*?)```", section, re.DOTALL)
+    assert match is not None, "the README's Layout section lost its block"
+    return match.group(1)
+
+
+def named_in_layout(block: str) -> set[str]:
+    """The top-level modules and packages of mppi_gym the Layout block names (mppi_gym/X.py or
+    mppi_gym/X/)."""
+    return {m.group(1) for m in re.finditer(r"\bmppi_gym/(\w+)(?:\.py\b|/)", block)}
+
+
+def test_the_layout_names_every_module_and_package_and_no_other():
+    package = README.parent / "mppi_gym"
+    present = {p.stem for p in package.glob("*.py") if p.name != "__init__.py"}
+    present |= {p.name for p in package.iterdir()
+                if p.is_dir() and not p.name.startswith((".", "__"))}
+    named = named_in_layout(layout_block())
+    assert not present - named, f"the README's Layout block misses {sorted(present - named)}"
+    assert not named - present, f"the README's Layout block names {sorted(named - present)}, " \
+                                "which mppi_gym does not have"
+
+
+def test_the_layout_check_can_fail():
+    assert named_in_layout("mppi_gym/cli.py  x\nmppi_gym/bench/  y, mppi_gym/gone.py") == {
+        "cli", "bench", "gone"}
