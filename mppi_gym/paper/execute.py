@@ -1,7 +1,7 @@
 """Making a row's run: the one evaluation loop on the row's world, a report after every episode.
 
 :func:`run_row` runs MPPI (or, for the fabrics rows, :class:`~mppi_gym.agents.fabrics.
-FabricsAgent`) with a row's :class:`~mppi_gym.bench.paper_runs.RunSettings` through
+FabricsAgent`) with a row's :class:`~mppi_gym.paper.runs.RunSettings` through
 :func:`mppi_gym.evaluation.run_episodes`, and writes what ``mppi-gym run --json`` writes (or
 ``scripts/fabrics_eval.py`` for fabrics) plus the ``paper_row`` block, rewritten after every
 episode: a run that is stopped keeps its episodes, marked incomplete, and is made again from
@@ -11,16 +11,15 @@ continued in the middle).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mppi_gym.bench.paper_runs import FABRICS_POLICY, RunSettings, git_commit, run_path
-from mppi_gym.bench.provenance import now_utc
-from mppi_gym.bench.report import IncrementalReport
+from mppi_gym.paper.runs import FABRICS_POLICY, RunSettings, git_commit, run_path
+from mppi_gym.reports.provenance import now_utc
+from mppi_gym.reports.report import IncrementalReport
 
 __all__ = ["fabrics_available", "run_row"]
 
@@ -63,12 +62,10 @@ def _build(s: RunSettings) -> tuple[Any, Any, dict[str, Any]]:
                                     env_kwargs=dict(s.env_kwargs), max_episode_steps=cap,
                                     fabrics=agent.settings, solver_ms=None)
         else:
-            from mppi_gym.agents import MPPIAgent
+            from mppi_gym.envs.builder import build_planner
 
-            config = dataclasses.replace(task.mppi, num_samples=s.samples, horizon=s.horizon,
-                                         seed=s.seed)
-            agent = MPPIAgent(task, config, engine=s.engine,
-                              settings=task.planner.engine(s.engine))
+            agent = build_planner(task, engine=s.engine, num_samples=s.samples,
+                                  horizon=s.horizon, seed=s.seed)
             fields = run_record(s.env_id, dict(s.env_kwargs), agent, [])
     except BaseException:
         env.close()
