@@ -17,6 +17,7 @@ from mppi_gym.agents import MPPIAgent, MPPIConfig
 from mppi_gym.engines import State
 from mppi_gym.planners.formulas import discounted_cost, importance_weights, time_shift
 from mppi_gym.planners.jit import jit_update
+from mppi_gym.randomization import Randomization
 from mppi_gym.settings import MujocoSettings, PlannerSettings, WarpSettings
 from mppi_gym.tasks import Task
 
@@ -272,6 +273,31 @@ def test_planner_options_reach_the_planner_copies_only():
     with pytest.raises(ValueError, match=r"'iteratoins' is not a field of mujoco\.MjOption; "
                                          "valid fields: ccd_iterations"):
         PlannerSettings(options={"iteratoins": 3})
+
+
+def test_the_task_gives_the_planner_its_model_copies():
+    class Varied(PusherReach):
+        default_randomization = Randomization(body_mass={"box": 0.3})
+        default_planner = PlannerSettings(options={"iterations": 3}, substeps=2)
+
+    task = Varied()
+    models = task.planner_models(4, seed=7)
+    nominal = task.spec().compile()
+    box = nominal.body("box").id
+    assert len(models.variants) == 4 and models.randomization is task.randomization
+    # The nominal copy is the planner's model unrandomized; every copy has its options.
+    assert models.model.body_mass[box] == nominal.body_mass[box]
+    masses = [v.body_mass[box] for v in models.variants]
+    assert len(set(masses)) == 4
+    assert all(abs(m / nominal.body_mass[box] - 1) <= 0.3 for m in masses)
+    for copy in (models.model, *models.variants):
+        assert copy.opt.iterations == 3
+        assert copy.opt.timestep == pytest.approx(task.control_dt / 2)
+    # The same seed, the same draws; and they are what the planner rolls out.
+    assert masses == [v.body_mass[box] for v in task.planner_models(4, seed=7).variants]
+    agent = MPPIAgent(task, config=dataclasses.replace(task.mppi, num_variants=4, seed=7),
+                      engine="mujoco")
+    assert masses == [v.body_mass[box] for v in agent.variants]
 
 
 def test_planner_substeps_keep_the_control_step_and_leave_the_world_alone():

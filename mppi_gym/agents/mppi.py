@@ -16,14 +16,13 @@ The planner lives in :mod:`mppi_gym.planners` (:class:`~mppi_gym.planners.MPPI` 
 
 from __future__ import annotations
 
-from mppi_gym.planners.base import planner_variants
 from mppi_gym.planners.mppi import MPPI
 from mppi_gym.planners.plan import PlanDiagnostics, WarmStart
 from mppi_gym.settings import MPPIConfig
 
 # The formulas and the jitted update are mppi_gym.planners' (formulas, jit); agents.formulas
 # keeps their old import path.
-__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart", "planner_variants"]
+__all__ = ["MPPIAgent", "MPPIConfig", "PlanDiagnostics", "WarmStart"]
 
 
 class MPPIAgent(MPPI):

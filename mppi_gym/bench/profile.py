@@ -60,11 +60,10 @@ def _timed_ms(fn: Callable[[], Any], repeats: int) -> float:
 
 
 def _warp_engine(task: Any, k: int, settings: WarpSettings) -> Any:
-    from mppi_gym.agents.mppi import planner_variants
     from mppi_gym.engines.warp import WarpEngine
 
     config = agent_config(task.mppi, k)
-    variants, _ = planner_variants(task, config, WarpEngine.varies_meshes)
+    _, variants, _ = task.planner_models(config.num_variants, config.seed, WarpEngine.varies_meshes)
     return WarpEngine(variants, k, config.horizon, task.substeps, settings), config
 
 

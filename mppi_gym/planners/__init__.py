@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from mppi_gym.planners.annealed import AnnealedMPPI, AnnealedSettings
-from mppi_gym.planners.base import PlanUpdate, SamplingPlanner, planner_variants
+from mppi_gym.planners.base import PlanUpdate, SamplingPlanner
 from mppi_gym.planners.cem import CEM, CEMSettings
 from mppi_gym.planners.mppi import MPPI, MPPISettings
 from mppi_gym.planners.ps import PredictiveSampling, PSSettings
@@ -43,5 +43,4 @@ def planner_settings_from_strings(name: str, items: Sequence[str]) -> Any:
 
 __all__ = ["CEM", "MPPI", "PLANNERS", "AnnealedMPPI", "AnnealedSettings", "CEMSettings",
            "MPPISettings", "PSSettings", "PlanUpdate", "PredictiveSampling", "RiskAwareMPPI",
-           "RiskSettings", "SamplingPlanner", "planner_class", "planner_settings_from_strings",
-           "planner_variants"]
+           "RiskSettings", "SamplingPlanner", "planner_class", "planner_settings_from_strings"]

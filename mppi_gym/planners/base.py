@@ -41,12 +41,11 @@ from mppi_gym.planners.support import (
     as_observation,
     mark,
     no_finite_rollout,
-    planner_variants,
 )
 from mppi_gym.settings import ENGINE_SETTINGS, MPPIConfig
 from mppi_gym.tasks.base import Task
 
-__all__ = ["PlanUpdate", "SamplingPlanner", "planner_variants"]
+__all__ = ["PlanUpdate", "SamplingPlanner"]
 
 
 class PlanUpdate(NamedTuple):
@@ -126,9 +125,8 @@ class SamplingPlanner:
             raise TypeError(f"engine {self.engine_name!r} takes "
                             f"{ENGINE_SETTINGS[self.engine_name].__name__}, got "
                             f"{type(settings).__name__}")
-        self.variants, self.randomization = planner_variants(task, cfg,
-                                                             engine_cls.varies_meshes)
-        model = self.variants[0]
+        model, self.variants, self.randomization = task.planner_models(
+            cfg.num_variants, cfg.seed, engine_cls.varies_meshes)
         self.engine: Engine = engine_cls(self.variants, cfg.num_samples, cfg.horizon,
                                          task.planner_substeps, settings)
         self.nu = model.nu

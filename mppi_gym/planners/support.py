@@ -1,5 +1,5 @@
-"""What the planners share beside the base class: their model variants, the observation as an
-array, the stage timer's mark."""
+"""What the planners share beside the base class: the observation as an array, the stage
+timer's mark, the message of a plan without a finite rollout."""
 
 from __future__ import annotations
 
@@ -7,30 +7,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import mujoco
 import numpy as np
 
-from mppi_gym.engines.model_edits import apply_options
-from mppi_gym.randomization import Randomization, make_variants
-from mppi_gym.settings import MPPIConfig
-from mppi_gym.tasks.base import Task
-
-__all__ = ["as_observation", "mark", "no_finite_rollout", "planner_variants"]
-
-
-def planner_variants(task: Task, config: MPPIConfig, varies_meshes: bool = True
-                     ) -> tuple[list[mujoco.MjModel], Randomization]:
-    """The planner's ``config.num_variants`` model copies of ``task`` and the ranges they were
-    drawn from: the task's planner spec, randomization (for an engine that can or cannot vary
-    meshes), the MjOption fields and time step (``task.planner_substeps``) of its planner."""
-    randomization = task.planner_randomization(varies_meshes)
-    variants = make_variants(task.planner_spec(), randomization, config.num_variants,
-                             config.seed)
-    for variant in variants:
-        apply_options(variant, task.planner.options)
-        if task.planner_substeps != task.substeps:
-            variant.opt.timestep = task.control_dt / task.planner_substeps
-    return variants, randomization
+__all__ = ["as_observation", "mark", "no_finite_rollout"]
 
 
 def as_observation(obs: Any) -> np.ndarray:

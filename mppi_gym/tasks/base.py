@@ -27,21 +27,22 @@ import os
 import warnings
 from collections.abc import Mapping
 from importlib import resources
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import jax
 import mujoco
 import numpy as np
 
 from mppi_gym.engines.base import FieldEdits, SensorLayout, Trajectory
-from mppi_gym.randomization import Randomization
+from mppi_gym.engines.model_edits import apply_options
+from mppi_gym.randomization import Randomization, make_variants
 from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.checks import check_cost_terms
 
 if TYPE_CHECKING:
     from mppi_gym.tasks.rewards import EpisodeReward
 
-__all__ = ["Episode", "EpisodeMetrics", "ObsParts", "Task", "asset_path"]
+__all__ = ["Episode", "EpisodeMetrics", "ObsParts", "PlannerModels", "Task", "asset_path"]
 
 
 def asset_path(*parts: str) -> str:
@@ -57,6 +58,14 @@ class ObsParts:
     qvel: np.ndarray
     goal: np.ndarray
     scene: np.ndarray
+
+
+class PlannerModels(NamedTuple):
+    """The planner's model copies of a task (:meth:`Task.planner_models`)."""
+
+    model: mujoco.MjModel  # the nominal planner model (no randomization): sizes, control ranges
+    variants: list[mujoco.MjModel]  # (V,) randomized copies; rollout k uses variant k mod V
+    randomization: Randomization  # the ranges the variants were drawn from
 
 
 @dataclasses.dataclass(frozen=True)
@@ -233,6 +242,28 @@ class Task(abc.ABC):
             "and friction still vary", UserWarning, stacklevel=3)
         sizes = {g: v for g, v in rnd.geom_size.items() if g not in meshes}
         return dataclasses.replace(rnd, geom_size=sizes)
+
+    def planner_models(self, num_variants: int, seed: int, varies_meshes: bool = True
+                       ) -> PlannerModels:
+        """The planner's model copies: the nominal model and ``num_variants`` (V) randomized
+        variants drawn with ``seed`` from :meth:`planner_randomization` (for an engine that can
+        or cannot vary meshes, ``varies_meshes``), each compiled from :meth:`planner_spec` with
+        the planner's MjOption fields (``planner.options``) and, where ``planner.substeps``
+        differs from :attr:`substeps`, the time step ``control_dt / planner_substeps``.
+
+        Returns:
+            :class:`PlannerModels`: ``model`` (one ``mujoco.MjModel``), ``variants`` (a list
+            of V ``mujoco.MjModel``, the engine's input) and ``randomization``.
+        """
+        randomization = self.planner_randomization(varies_meshes)
+        spec = self.planner_spec()
+        nominal = spec.copy().compile()
+        variants = make_variants(spec, randomization, num_variants, seed)
+        for copy in (nominal, *variants):
+            apply_options(copy, self.planner.options)
+            if self.planner_substeps != self.substeps:
+                copy.opt.timestep = self.control_dt / self.planner_substeps
+        return PlannerModels(nominal, variants, randomization)
 
     def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
         """Model-field edits that put ``scene`` (scene_dim,) into a model copy (world and
