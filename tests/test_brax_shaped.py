@@ -165,16 +165,17 @@ def test_bad_options_are_named():
         TaskBraxEnv(POINT_NAV, reward="sparse")
     with pytest.raises(ValueError, match="unknown feature map 'polar'"):
         TaskBraxEnv(POINT_NAV, layouts=1, features="polar")
-    with pytest.raises(ValueError, match="is for PandaReachTask, not for PointNavTask"):
+    with pytest.raises(ValueError, match=r"feature map 'reach' is not one of PointNavTask's "
+                                         r"\(its maps: point_nav\)"):
         TaskBraxEnv(POINT_NAV, layouts=1, features="reach")
     with pytest.raises(ValueError, match="pass reward to TaskBraxEnv itself"):
         TaskBraxEnv(POINT_NAV, {"reward": "shaped"}, layouts=1)
-    with pytest.raises(ValueError, match=r"clearance term .* has a JAX version in "
-                                         r"TaskBraxEnv for PandaReach only"):
+    with pytest.raises(ValueError, match=r"clearance term .* has no JAX version in "
+                                         r"TaskBraxEnv for PointNavTask"):
         TaskBraxEnv(POINT_NAV, layouts=1, reward="shaped",
                     reward_weights=GoalRewardWeights(clearance=1.0))
     with pytest.raises(ValueError, match=r"feature map 'push' has no JAX version in TaskBraxEnv "
-                                         r"\(those with one: point_nav, reach, reach_links\)"):
+                                         r"\(those of PandaPushTask with one: none\)"):
         TaskBraxEnv("mppi_gym/PandaPush-v0", layouts=1, features="push")
 
 

@@ -60,7 +60,8 @@ def test_a_missing_environment_says_how_to_make_one(tmp_path):
 
 
 def test_only_the_motion_planning_tasks_and_known_settings_are_accepted():
-    with pytest.raises(TypeError, match="PointNav and PandaReach"):
+    with pytest.raises(NotImplementedError, match=r"no fabrics problem for task PandaPushTask: "
+                                                  r"implement PandaPushTask\.fabrics_problem"):
         problem_for(PandaPushTask())
     with pytest.raises(ValueError, match=r"unknown fabrics planner settings.*damper_beta"):
         problem_for(PandaReachTask(), {"damper_betta": "1.0"})

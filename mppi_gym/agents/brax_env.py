@@ -7,25 +7,27 @@ Gymnasium env's (``gym.make(id, reward=...)``), computed in JAX from the MJX dat
     cost     ``-cost`` from the same :meth:`Task.cost_terms` that MPPI minimises (the default);
     shaped   the task's shaped reward for RL (:mod:`mppi_gym.tasks.rewards`: potential-based
              progress toward the goal, success bonus, contact, effort and time penalties) with
-             the task's weights or ``reward_weights``, from the quantities the Gymnasium env's
-             metrics read (PointNav: the robot's xy; PandaReach: the hand site's
-             ``data.site_xpos``; contact: the obstacles' ``contact`` sensors).
+             the task's weights or ``reward_weights``, by the one definition in JAX
+             (:func:`~mppi_gym.tasks.rewards.goal_reward_terms`) on the task's goal test
+             (:meth:`Task.goal_test`: the tracked point, e.g. the robot's xy or the hand
+             site's ``data.site_xpos``, the radius and the obstacles' ``contact`` sensors).
 
-With ``features=NAME`` the policy sees the feature map of
-:mod:`mppi_gym.agents.sb3_features` (goal and obstacles relative to the robot or the hand,
-nearest first; ``reach_links``: with each obstacle's gap to the whole arm) instead of the raw
-observation, computed in JAX: the same numbers as the NumPy map on the Gymnasium observation of
-the same state, so a policy trained here acts on ``feature_map(obs)`` in the Gymnasium world.
-PandaReach's shaped reward takes its clearance weight here too: the arm's gaps to the spheres
-are computed from the MJX geom placements (capsules and boxes), as ``mj_geomDistance`` gives
-them to the NumPy side.
+With ``features=NAME`` the policy sees the task's feature map (:meth:`Task.rl_features`, goal
+and obstacles relative to the robot or the hand, nearest first) instead of the raw
+observation: the one ``jax.numpy`` map, on arrays gathered from the MJX data, so the same
+numbers as SB3's ``feature_map(obs)`` on the Gymnasium observation of the same state, and a
+policy trained here acts on it in the Gymnasium world. Where the goal test names the robot's
+collision geoms (``clearance_geoms``), the shaped reward takes its clearance weight here too:
+their gaps to the sphere obstacles from the MJX geom placements (capsules and boxes,
+:class:`~mppi_gym.tasks.features.ArmGaps`), as ``mj_geomDistance`` gives them to the NumPy
+side.
 
 A task's scene (obstacle layout) changes model fields, which the Gymnasium env samples in NumPy
 at every reset; here a bank of ``layouts`` episode starts is drawn once with the Gymnasium env's
 own sampler (seeds ``layout_seed + i``, far from the evaluation seeds 0, 1, ...), and every Brax
 reset picks one, with that layout's model fields written into the MJX model of that episode.
 
-Episodes: for the tasks with a goal test in JAX (PointNav, PandaReach, under either reward) the
+Episodes: for the tasks with a goal test in JAX (:meth:`Task.goal_test`; under either reward) the
 step that reaches the goal (the task's own radius, contact or not, as the Gymnasium env's
 ``terminated``) returns ``done = 1``; Brax's training wrappers then reset the episode, and the
 shaped reward's potential of that terminal state is 0, as in the Gymnasium env. Success (goal
@@ -46,20 +48,19 @@ which the trained policy (:mod:`.brax_policy`) applies too.
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
-from mppi_gym.agents.brax_features import JAX_FEATURES, ArmGaps
 from mppi_gym.agents.sb3_features import FeatureMap, feature_map
 from mppi_gym.engines.base import Trajectory
 from mppi_gym.engines.mjx_import import mjx  # first, as brax imports MJX: prints to stderr
+from mppi_gym.tasks.features import ArmGaps
+from mppi_gym.tasks.rewards import GOAL_REWARD_TERMS, control_effort, goal_reward_terms
 
 try:
     from brax.envs import base as envs_base
@@ -78,46 +79,6 @@ def to_ctrl(action: jax.Array, low: jax.Array, high: jax.Array) -> jax.Array:
     return low + (jnp.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
 
 
-# --------------------------------------------------------------------------- goal tasks in JAX
-
-
-@dataclasses.dataclass(frozen=True)
-class _GoalTest:
-    """What a goal-reaching task's metrics (:class:`~mppi_gym.tasks.ObstacleCourseMetrics`)
-    and shaped reward read, for MJX data: the tracked point, the success radius [m] and the
-    ``sensordata`` addresses of the obstacles' ``contact`` sensors' first reading (found)."""
-
-    position: Callable[[Any], jax.Array]
-    radius: float
-    found: np.ndarray
-
-
-def _found(model: mujoco.MjModel, sensors: list[str]) -> np.ndarray:
-    return np.array([int(model.sensor(name).adr[0]) for name in sensors])
-
-
-def _goal_test(task: Any, model: mujoco.MjModel) -> _GoalTest | None:
-    """The JAX goal test of ``task`` (as its ``episode_metrics`` and ``shaped_reward`` define
-    it in NumPy), or None for a task without one here."""
-    name = type(task).__name__
-    if name == "PointNavTask":
-        from mppi_gym.tasks import point_nav
-
-        return _GoalTest(lambda d: d.qpos[:2], float(task.goal_radius),
-                         _found(model, point_nav.CONTACT_SENSORS))
-    if name == "PandaReachTask":
-        from mppi_gym.tasks import panda_reach
-
-        ee = model.site(panda_reach.EE_SITE).id
-        return _GoalTest(lambda d: d.site_xpos[ee], float(task.goal_radius),
-                         _found(model, panda_reach.CONTACT_SENSORS))
-    return None
-
-
-# The shaped reward's terms (goal_reward_terms'), each a metric ``reward_<name>``.
-_SHAPED_TERMS = ("progress", "success", "contact", "clearance", "effort", "time")
-
-
 class TaskBraxEnv(envs_base.Env):
     """A registered task as a single (unbatched) Brax environment on MJX.
 
@@ -132,7 +93,7 @@ class TaskBraxEnv(envs_base.Env):
             type, e.g. :class:`~mppi_gym.tasks.rewards.GoalRewardWeights`; set ``gamma`` to
             PPO's ``discounting``); None: the task's own, as the Gymnasium env uses them.
         features: the policy's input: None (the raw observation) or a name of
-            :data:`~mppi_gym.agents.sb3_features.FEATURE_MAPS` for this task.
+            of the task's :attr:`~mppi_gym.tasks.Task.feature_maps` with an MJX version.
 
     See the module docstring for episode ends, success and the metrics.
     """
@@ -155,31 +116,38 @@ class TaskBraxEnv(envs_base.Env):
         self.substeps = task.substeps
         self.reward = reward
         self.reward_weights = task.reward_weights(reward, reward_weights)  # None for "cost"
-        self._goal = _goal_test(task, world.model)
+        self._goal = task.goal_test(world.model)
         if reward == "shaped" and self._goal is None:
             raise ValueError(f"{env_id}: the shaped reward of {type(task).__name__} has no JAX "
-                             "version in TaskBraxEnv; use reward='cost'")
-        # The clearance term: the robot's gap to the nearest obstacle (PandaReach's arm).
+                             f"version in TaskBraxEnv ({type(task).__name__}.goal_test gives "
+                             "None); use reward='cost'")
+        # The clearance term: the robot's gap to the nearest obstacle (the task's geoms).
         self._clearance: ArmGaps | None = None
         if getattr(self.reward_weights, "clearance", 0.0):
-            if type(task).__name__ != "PandaReachTask":
+            assert self._goal is not None  # the shaped reward, checked above
+            if self._goal.clearance_geoms is None:
                 raise ValueError(f"{env_id}: the shaped reward's clearance term (weight "
-                                 f"{self.reward_weights.clearance}) has a JAX version in "
-                                 "TaskBraxEnv for PandaReach only; set clearance=0 (SB3 "
-                                 "trains with it)")
-            self._clearance = ArmGaps(world.model, task.arm_geoms(world.model),
+                                 f"{self.reward_weights.clearance}) has no JAX version in "
+                                 f"TaskBraxEnv for {type(task).__name__} (its goal_test "
+                                 "gives no clearance_geoms); set clearance=0 (SB3 trains "
+                                 "with it)")
+            self._clearance = ArmGaps(world.model, list(self._goal.clearance_geoms),
                                       far=self.reward_weights.clearance_margin)
         self.features = features
         self.feature_map: FeatureMap | None = None
         self._needs_kinematics = False
         if features is not None:
             self.feature_map = feature_map(features, task)  # ValueError: unknown or not this task's
-            if features not in JAX_FEATURES:
+            spec = self.feature_map.features
+            if spec.mjx_inputs is None:
+                with_jax = [name for name in task.feature_maps
+                            if task.rl_features(name).mjx_inputs is not None]
                 raise ValueError(f"{env_id}: feature map {features!r} has no JAX version in "
-                                 f"TaskBraxEnv (those with one: {', '.join(JAX_FEATURES)}); "
-                                 "use features=None (SB3 trains with it)")
-            build, self._needs_kinematics = JAX_FEATURES[features]
-            self._features = build(task, world.model)
+                                 f"TaskBraxEnv (those of {type(task).__name__} with one: "
+                                 f"{', '.join(with_jax) or 'none'}); use features=None (SB3 "
+                                 "trains with it)")
+            self._needs_kinematics = spec.kinematics
+            self._mjx_inputs, self._compute = spec.mjx_inputs, spec.compute
         space = world.action_space
         # The Gymnasium action box, which the policy's [-1, 1] actions are mapped onto.
         self.action_low, self.action_high = jnp.asarray(space.low), jnp.asarray(space.high)
@@ -243,13 +211,13 @@ class TaskBraxEnv(envs_base.Env):
         if self.features is None:
             return obs
         kin = mjx.kinematics(self._model, data) if self._needs_kinematics else None
-        return self._features(obs, kin)
+        return self._compute(obs, self._mjx_inputs(kin, obs))
 
     def _goal_metrics(self) -> dict[str, jax.Array]:
         zero = jnp.zeros(())
         names = ["success", "goal_reached", "contact"]
         if self.reward == "shaped":
-            names += [f"reward_{k}" for k in _SHAPED_TERMS]
+            names += [f"reward_{k}" for k in GOAL_REWARD_TERMS]
         return dict.fromkeys(names, zero)
 
     def reset(self, rng: jax.Array) -> Any:
@@ -297,26 +265,23 @@ class TaskBraxEnv(envs_base.Env):
         ended_before = jnp.where(fresh, 0.0, state.info["ended"])
         distance_before = jnp.linalg.norm(test.position(before) - goal)
         distance = jnp.linalg.norm(test.position(data) - goal)
-        touching = jnp.any(data.sensordata[test.found] > 0).astype(jnp.float32)
+        touching = jnp.any(data.sensordata[test.contact_sensors] > 0).astype(jnp.float32)
         reached = (distance < test.radius).astype(jnp.float32)
         touched = jnp.maximum(touched_before, touching)
         success = reached * (1.0 - touched)  # the goal without ever touching an obstacle
         terms: dict[str, jax.Array] = {}
         reward = -cost
         if self.reward == "shaped":
-            w = self.reward_weights
-            phi_before, phi_after = -distance_before, (reached - 1.0) * distance  # 0: terminal
-            effort = jnp.mean((ctrl / self._ctrl_scale) ** 2)
-            near = jnp.zeros(())
+            clearance: Any = jnp.inf
             if self._clearance is not None:
                 # The geoms at the state the step reached (as the world reads them).
                 obstacles = tail[self.task.goal_dim:].reshape(-1, 4)
                 gaps, _ = self._clearance(data, obstacles[:, :3], obstacles[:, 3])
-                near = jnp.maximum(0.0, 1.0 - jnp.min(gaps) / w.clearance_margin)
-            terms = {"progress": w.progress * (w.gamma * phi_after - phi_before),
-                     "success": w.success * success, "contact": -w.contact * touching,
-                     "clearance": -w.clearance * near,
-                     "effort": -w.effort * effort, "time": -w.time * jnp.ones(())}
+                clearance = jnp.min(gaps)
+            terms = goal_reward_terms(distance_before, distance, terminated=reached > 0,
+                                      success=success > 0, contact=touching > 0,
+                                      effort=control_effort(ctrl, self._ctrl_scale),
+                                      weights=self.reward_weights, clearance=clearance)
             reward = sum(terms.values(), jnp.zeros(()))
         live = 1.0 - ended_before  # past the end (no reset): absorbing, reward 0
         metrics.update({"cost": cost * live, "success": success * live,

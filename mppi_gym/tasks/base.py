@@ -40,7 +40,9 @@ from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.checks import check_cost_terms
 
 if TYPE_CHECKING:
-    from mppi_gym.tasks.rewards import EpisodeReward
+    from mppi_gym.tasks.fabrics import FabricsProblem
+    from mppi_gym.tasks.features import RLFeatures
+    from mppi_gym.tasks.rewards import EpisodeReward, GoalTest
 
 __all__ = ["Episode", "EpisodeMetrics", "ObsParts", "PlannerModels", "Task", "asset_path"]
 
@@ -125,6 +127,12 @@ class Task(abc.ABC):
         default_reward_weights: the weights of the task's shaped reward for RL
             (``gym.make(id, reward="shaped")``, :meth:`shaped_reward`); None where the task
             offers only ``reward="cost"``.
+        feature_maps: the names of the task's RL feature maps (:meth:`rl_features`).
+
+    The RL baselines and fabrics ask a task for what they need through optional hooks, each
+    refusing by name where the task does not implement it: :meth:`shaped_reward`,
+    :meth:`rl_features`, :meth:`goal_test` (the goal in JAX, for Brax) and
+    :meth:`fabrics_problem`.
 
     Args:
         weights, mppi, randomization, planner: instead of the defaults above.
@@ -141,6 +149,7 @@ class Task(abc.ABC):
     randomize_world: ClassVar[bool] = False
     camera: ClassVar[Mapping[str, Any]] = {}
     default_reward_weights: ClassVar[Any] = None
+    feature_maps: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -396,3 +405,32 @@ class Task(abc.ABC):
         ``episode``, with :meth:`reward_weights`); see :mod:`mppi_gym.tasks.rewards`."""
         raise NotImplementedError(
             f"{type(self).__name__} defines no shaped reward; use reward='cost'")
+
+    # ------------------------------------------------------------------ hooks of the baselines
+
+    def rl_features(self, name: str) -> RLFeatures:
+        """The RL feature map ``name`` (one of :attr:`feature_maps`): the observation
+        re-expressed for a policy, written once in ``jax.numpy``
+        (:class:`~mppi_gym.tasks.features.RLFeatures`). Default: none."""
+        raise NotImplementedError(
+            f"{type(self).__name__} defines no RL feature map {name!r}: implement "
+            f"{type(self).__name__}.rl_features(name) returning a "
+            "mppi_gym.tasks.features.RLFeatures, and list the name in feature_maps")
+
+    def goal_test(self, model: mujoco.MjModel) -> GoalTest | None:
+        """The goal test of a goal-reaching task (tracked point, radius, contact sensors),
+        readable from MJX data as from ``mujoco.MjData``
+        (:class:`~mppi_gym.tasks.rewards.GoalTest`): what the Brax environment ends episodes
+        and pays the shaped reward by. Default None: no goal in JAX (Brax runs such a task
+        to the time limit, with ``reward="cost"`` only)."""
+        return None
+
+    def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
+        """The task as the fabrics baseline sees it (robot kinematics, collision bodies,
+        goal; :class:`~mppi_gym.tasks.fabrics.FabricsProblem`), with ``planner`` expressions
+        over the task's own settings (``ParameterizedFabricPlanner`` keyword arguments,
+        already checked by name). Default: none."""
+        raise NotImplementedError(
+            f"no fabrics problem for task {type(self).__name__}: implement "
+            f"{type(self).__name__}.fabrics_problem(planner) returning a "
+            "mppi_gym.tasks.fabrics.FabricsProblem (as PointNavTask and PandaReachTask do)")

@@ -41,6 +41,7 @@ from mppi_gym.settings import MjxSettings, MPPIConfig, PlannerSettings, WarpSett
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive
 from mppi_gym.tasks.costs import wrap_angle
+from mppi_gym.tasks.features import RLFeatures, split
 from mppi_gym.tasks.rewards import (
     EpisodeReward,
     PushReward,
@@ -167,6 +168,7 @@ class PandaPushTask(Task):
     )
     randomize_world = True  # the paper draws the world's block too
     default_reward_weights: ClassVar[Any] = PushRewardWeights()
+    feature_maps: ClassVar[tuple[str, ...]] = ("push",)
     camera: ClassVar[Mapping[str, Any]] = {
         "distance": 1.6, "elevation": -45.0, "azimuth": 180.0,
         "lookat": np.array([0.5, 0.0, 0.0])}
@@ -252,3 +254,39 @@ class PandaPushTask(Task):
         goal = np.asarray(episode.goal, dtype=float)
         scale = np.maximum(np.abs(self.ctrl_low), np.abs(self.ctrl_high))
         return PushReward(weights, lambda d: self.push_distances(model, d, goal), data, scale)
+
+    # ------------------------------------------------------------------ RL hooks
+
+    def rl_features(self, name: str) -> RLFeatures:
+        """``push`` (34,): the stick tip (3), tip - block (3), goal - block in xy (2) and its
+        length, sin and cos of the block's yaw error (2), the stick's axis (3), the arm's qpos
+        (7) and qvel (7), the block's velocity (6). The tip, the block's pose and the stick's
+        axis from the model's kinematics at the observation's qpos (MuJoCo C only)."""
+        if name not in self.feature_maps:
+            return super().rl_features(name)
+        model = self.spec().compile()
+        data = mujoco.MjData(model)
+        tip_site, block = model.site("panda/ee").id, model.body("object").id
+        arm_q = np.array([model.joint(f"panda/joint{i}").qposadr[0] for i in range(1, 8)])
+        arm_v = np.array([model.joint(f"panda/joint{i}").dofadr[0] for i in range(1, 8)])
+        block_v = int(model.joint("object").dofadr[0])
+
+        def inputs(obs: np.ndarray) -> dict[str, np.ndarray]:
+            data.qpos[:] = self.split_obs(obs).qpos
+            mujoco.mj_kinematics(model, data)
+            return {"tip": data.site_xpos[tip_site].copy(), "centre": data.xpos[block].copy(),
+                    "xaxis": data.xmat[block].reshape(3, 3)[:, 0].copy(),
+                    "axis": data.site_xmat[tip_site].reshape(3, 3)[:, 2].copy()}
+
+        def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
+            qpos, qvel, goal, _ = split(self, obs)
+            tip, centre = jnp.asarray(arrays["tip"]), jnp.asarray(arrays["centre"])
+            xaxis = jnp.asarray(arrays["xaxis"])
+            to_goal = goal[:2] - centre[:2]
+            dyaw = wrap_angle(jnp.arctan2(xaxis[1], xaxis[0]) - goal[2])
+            return jnp.concatenate([tip, tip - centre, to_goal, jnp.linalg.norm(to_goal)[None],
+                                    jnp.stack([jnp.sin(dyaw), jnp.cos(dyaw)]),
+                                    jnp.asarray(arrays["axis"]), qpos[arm_q], qvel[arm_v],
+                                    qvel[block_v:block_v + 6]])
+
+        return RLFeatures("push", 34, compute, inputs)

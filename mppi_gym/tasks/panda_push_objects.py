@@ -164,6 +164,7 @@ class PandaPushObjectsTask(PandaPushTask):
     # PandaPush's shaped reward reads its block's half height; these objects' differ, and
     # no RL run has tried them: cost only until one does.
     default_reward_weights: ClassVar[Any] = None
+    feature_maps: ClassVar[tuple[str, ...]] = ()  # PandaPush's map reads its block alone
 
     def __init__(self, object: str = "A", goal: int | None = None,
                  position_tolerance: float = 0.05, yaw_tolerance: float = 0.17,

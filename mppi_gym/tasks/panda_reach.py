@@ -38,8 +38,16 @@ from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
+from mppi_gym.tasks.fabrics import FabricsProblem, fabrics_goal, panda_urdf
+from mppi_gym.tasks.features import ArmGaps, RLFeatures, obstacle_features, split
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
-from mppi_gym.tasks.rewards import EpisodeReward, GoalRewardWeights, goal_reward
+from mppi_gym.tasks.rewards import (
+    EpisodeReward,
+    GoalRewardWeights,
+    GoalTest,
+    contact_addresses,
+    goal_reward,
+)
 
 NUM_OBSTACLES = 5
 OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
@@ -52,6 +60,31 @@ MIN_GOAL_DISTANCE = 0.25
 OBSTACLE_LOW = np.array([0.1, -0.6, 0.1])
 OBSTACLE_HIGH = np.array([0.8, 0.6, 0.9])
 EE_SITE = "panda/ee"
+# The reach_links features' cap [m] on an obstacle's gap to the arm (mj_geomDistance's distmax).
+FAR = 2.0
+
+# fabrics (examples/panda.py with panda_config.yaml of fabrics 0.10.0): the package defaults
+# (speed-controlled forcing) with that file's limit and collision geometries, goal weight 1.
+FABRICS_SETTINGS: Mapping[str, str] = {
+    "limit_geometry": "-1.0 / (x ** 1) * xdot ** 2",
+    "limit_finsler": "1.0/(x**2) * (-0.5 * (ca.sign(xdot) - 1)) * xdot**2",
+    "collision_geometry": "-0.2 / (x ** 1) * xdot ** 2",
+    "collision_finsler": "0.2/(x**2) * (-0.5 * (ca.sign(xdot) - 1)) * xdot ** 2",
+}
+# panda_config.yaml, robot_representation.collision_links: spheres of 0.1 m on links 1-4, a
+# capsule on link 5, a sphere of 0.15 m on link 7 (links 1 and 2 do not move; fabrics skips
+# them). The example's second sub-goal (the hand's direction relative to link 7) is left out:
+# PandaReach has no orientation goal.
+FABRICS_COLLISION_LINKS: Mapping[str, Mapping[str, Mapping[str, float]]] = {
+    "panda_link1": {"sphere": {"radius": 0.1}},
+    "panda_link2": {"sphere": {"radius": 0.1}},
+    "panda_link3": {"sphere": {"radius": 0.1}},
+    "panda_link4": {"sphere": {"radius": 0.1}},
+    "panda_link5": {"capsule": {"radius": 0.01, "length": 0.05}},
+    "panda_link7": {"sphere": {"radius": 0.15}},
+}
+# The task's `ee` site (the bare flange) is URDF link panda_link8: link7 + 0.107 m along z.
+FABRICS_EE_LINK = "panda_link8"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +124,7 @@ class PandaReachTask(Task):
     goal_radius = 0.05
     default_reward_weights = GoalRewardWeights(progress=20.0, success=10.0, contact=2.0,
                                                effort=0.01, time=0.05)
+    feature_maps = ("reach", "reach_links")
     # Velocity servos 3x stiffer than the model's default (which never saturates torque):
     # reaching has no contact to be compliant in, and a stiff servo follows the plan at once.
     servo_gains: tuple[float, ...] | None = (60.0, 60.0, 60.0, 60.0, 7.0, 7.0, 7.0)
@@ -255,3 +289,112 @@ class PandaReachTask(Task):
         near = self.clearance(model, distmax=max(weights.clearance_margin, 1e-6))
         return goal_reward(weights, data, lambda d: d.site_xpos[ee], episode.goal,
                            self.ctrl_low, self.ctrl_high, clearance=near)
+
+    # ------------------------------------------------------------------ RL and fabrics hooks
+
+    def goal_test(self, model: mujoco.MjModel) -> GoalTest:
+        """The end effector (site ``panda/ee``) within :attr:`goal_radius` of the goal;
+        contact: the obstacles' sensors; clearance in JAX: the arm's collision geoms."""
+        ee = model.site(EE_SITE).id
+        return GoalTest(lambda d: d.site_xpos[ee], float(self.goal_radius),
+                        contact_addresses(model, CONTACT_SENSORS),
+                        clearance_geoms=tuple(self.arm_geoms(model)))
+
+    def rl_features(self, name: str) -> RLFeatures:
+        """``reach`` (41,): qpos (7), qvel (7), goal - hand (3), |goal - hand|, hand (3), and
+        per obstacle, nearest to the hand first: centre - hand (3) and the gap to its surface
+        (5 x 4). The hand from the model's kinematics at the observation's qpos.
+
+        ``reach_links`` (61,): the whole arm in view: ``reach``'s first 21, then per
+        obstacle, nearest to the arm first: centre - hand (3), the gap to the hand (1), the
+        arm's gap to its surface (1; the nearest of its collision geoms, capped at 2 m) and
+        centre - the arm's nearest point (3) (5 x 8). Most touches of ``reach`` policies are
+        the forearm's and the wrist's (links 5-7), which ``reach`` leaves the policy to infer
+        through the kinematics. The arm's gaps: ``mj_geomDistance`` on MuJoCo C,
+        :class:`~mppi_gym.tasks.features.ArmGaps` on MJX.
+        """
+        if name not in self.feature_maps:
+            return super().rl_features(name)
+        links = name == "reach_links"
+        model = self.spec().compile()
+        data = mujoco.MjData(model)
+        ee = model.site(EE_SITE).id
+        obstacle_ids = [model.geom(g).id for g in OBSTACLES]
+        arm = self.arm_geoms(model)
+        gaps = ArmGaps(model, arm, far=FAR)
+        fromto = np.zeros(6)
+
+        def inputs(obs: np.ndarray) -> dict[str, np.ndarray]:
+            parts = self.split_obs(obs)
+            if links:
+                apply_edits(model, self.scene_edits(model, parts.scene))
+            data.qpos[:] = parts.qpos
+            mujoco.mj_kinematics(model, data)
+            hand = data.site_xpos[ee].copy()
+            if not links:
+                return {"hand": hand}
+            arm_gap, point = np.full(NUM_OBSTACLES, FAR), np.tile(hand, (NUM_OBSTACLES, 1))
+            for i, geom in enumerate(obstacle_ids):
+                for other in arm:
+                    d = mujoco.mj_geomDistance(model, data, geom, other, FAR, fromto)
+                    if d < arm_gap[i]:
+                        # fromto: the obstacle's nearest point, then the arm geom's.
+                        arm_gap[i], point[i] = d, fromto[3:]
+            return {"hand": hand, "arm_gap": arm_gap, "arm_point": point}
+
+        def mjx_inputs(kin: Any, obs: jax.Array) -> dict[str, jax.Array]:
+            hand = kin.site_xpos[ee]
+            if not links:
+                return {"hand": hand}
+            obstacles = split(self, obs)[3].reshape(-1, 4)
+            arm_gap, point = gaps(kin, obstacles[:, :3], obstacles[:, 3])
+            # None within reach: the hand.
+            return {"hand": hand, "arm_gap": arm_gap,
+                    "arm_point": jnp.where(jnp.isnan(point), hand, point)}
+
+        def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
+            qpos, qvel, goal, scene = split(self, obs)
+            hand = jnp.asarray(arrays["hand"])
+            to_goal = goal - hand
+            obstacles = scene.reshape(-1, 4)
+            centres, radii = obstacles[:, :3], obstacles[:, 3]
+            head = [qpos, qvel, to_goal, jnp.linalg.norm(to_goal)[None], hand]
+            if not links:
+                return jnp.concatenate([*head, obstacle_features(centres, radii, hand)])
+            arm_gap = jnp.asarray(arrays["arm_gap"])
+            to_hand = centres - hand
+            table = jnp.column_stack([to_hand, jnp.linalg.norm(to_hand, axis=1) - radii,
+                                      arm_gap, centres - jnp.asarray(arrays["arm_point"])])
+            order = jnp.argsort(arm_gap, stable=True)
+            return jnp.concatenate([*head, table[order].ravel()])
+
+        per_obstacle = 8 if links else 4
+        return RLFeatures(name, self.nq + self.nv + 7 + per_obstacle * NUM_OBSTACLES, compute,
+                          inputs, mjx_inputs, kinematics=True)
+
+    def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
+        """fabrics' ``examples/panda.py`` with ``panda_config.yaml`` (see
+        :data:`FABRICS_SETTINGS`, :data:`FABRICS_COLLISION_LINKS`); the obstacles are the
+        world's spheres."""
+        weight = 1.0
+        model = self.spec().compile()
+        ranges = np.array([model.joint(f"panda/joint{i}").range for i in range(1, 8)])
+        problem = {
+            "environment": {"number_spheres": {"static": NUM_OBSTACLES, "dynamic": 0},
+                            "number_planes": 0, "number_cuboids": {"static": 0, "dynamic": 0}},
+            "goal": {"goal_definition": fabrics_goal(FABRICS_EE_LINK, "panda_link0", 3, weight,
+                                                     self.goal_radius)},
+            "joint_limits": {"lower_limits": ranges[:, 0].tolist(),
+                             "upper_limits": ranges[:, 1].tolist()},
+            "robot_representation": {"collision_links": {k: dict(v) for k, v in
+                                                         FABRICS_COLLISION_LINKS.items()},
+                                     "self_collision_pairs": {}},
+        }
+        build = {
+            "op": "build", "dof": 7, "urdf": panda_urdf(), "root_link": "panda_link0",
+            "end_links": [FABRICS_EE_LINK], "planner": {**FABRICS_SETTINGS, **planner},
+            "construction": "problem", "problem": problem, "fixed_args": {},
+            "goal_weight": weight}
+        links = tuple(f"panda_link{i}" for i in range(1, 9))
+        return FabricsProblem("PandaReach", "examples/panda.py + panda_config.yaml", 7, build,
+                              links, lambda scene: np.asarray(scene).reshape(NUM_OBSTACLES, 4))

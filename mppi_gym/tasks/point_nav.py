@@ -36,14 +36,49 @@ from mppi_gym.settings import MPPIConfig
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
+from mppi_gym.tasks.fabrics import FabricsProblem, fabrics_goal
+from mppi_gym.tasks.features import RLFeatures, no_inputs, obstacle_features, split
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
-from mppi_gym.tasks.rewards import EpisodeReward, GoalRewardWeights, goal_reward
+from mppi_gym.tasks.rewards import (
+    EpisodeReward,
+    GoalRewardWeights,
+    GoalTest,
+    contact_addresses,
+    goal_reward,
+)
 
 NUM_OBSTACLES = 5
 OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
 CONTACT_SENSORS = [f"contact_{name}" for name in OBSTACLES]
 OBSTACLE_HALF_HEIGHT = 0.25
 ROBOT_RADIUS = 0.15
+
+# fabrics (examples/point_robot_urdf.py of fabrics 0.10.0): the 3-DOF point robot, slides x, y
+# and a hinge about z, as the task's MJCF (kinematics only).
+FABRICS_URDF = """<?xml version="1.0"?>
+<robot name="point_nav">
+  <link name="world"/><link name="base_x"/><link name="base_y"/><link name="base_link"/>
+  <joint name="x" type="prismatic"><parent link="world"/><child link="base_x"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="-100" upper="100" effort="100" velocity="1.5"/></joint>
+  <joint name="y" type="prismatic"><parent link="base_x"/><child link="base_y"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-100" upper="100" effort="100" velocity="1.5"/></joint>
+  <joint name="yaw" type="revolute"><parent link="base_y"/><child link="base_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-100" upper="100" effort="100" velocity="1.5"/></joint>
+</robot>
+"""
+# Its collision geometry and Finsler structure, quadratic attractor with identity metric,
+# simply_damped forcing (examples/point_robot_urdf.py).
+FABRICS_SETTINGS: Mapping[str, str] = {
+    "collision_geometry": "-100/(1+ca.exp(3 * x - 1.5)) * xdot ** 2",
+    "collision_finsler": "100/(1+ca.exp(3 * x - 1.5)) * (1 - ca.heaviside(xdot)) * xdot ** 2",
+    "attractor_potential": "1.5 * ca.dot(x, ca.mtimes(np.identity(2), x))",
+    "attractor_metric": "ca.SX(np.identity(x.size()[0]))",
+    "forcing_type": "simply_damped",
+    "damper_beta": "3.5",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +113,7 @@ class PointNavTask(Task):
     goal_radius = 0.1  # success distance [m]
     default_reward_weights = GoalRewardWeights(progress=10.0, success=10.0, contact=2.0,
                                                effort=0.01, time=0.05)
+    feature_maps = ("point_nav",)
 
     def __init__(self, goal_distance: float = 3.5,
                  radius_range: tuple[float, float] = (0.2, 0.5),
@@ -165,3 +201,51 @@ class PointNavTask(Task):
         distance to the nearest obstacle for a clearance weight)."""
         return goal_reward(weights, data, lambda d: d.qpos[:2], episode.goal,
                            self.ctrl_low, self.ctrl_high, clearance=self.clearance(episode))
+
+    # ------------------------------------------------------------------ RL and fabrics hooks
+
+    def goal_test(self, model: mujoco.MjModel) -> GoalTest:
+        """The robot's xy within :attr:`goal_radius` of the goal; contact: the obstacles'
+        sensors. No clearance in JAX."""
+        return GoalTest(lambda d: d.qpos[:2], float(self.goal_radius),
+                        contact_addresses(model, CONTACT_SENSORS))
+
+    def rl_features(self, name: str) -> RLFeatures:
+        """``point_nav`` (20,): goal - robot (2), |goal - robot|, the robot's xy velocity (2),
+        and per obstacle, nearest first: centre - robot (2) and the gap to its surface
+        (5 x 3); the yaw, which the task ignores, is left out. From the observation alone."""
+        if name != "point_nav":
+            return super().rl_features(name)
+
+        def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
+            qpos, qvel, goal, scene = split(self, obs)
+            robot = qpos[:2]
+            to_goal = goal - robot
+            obstacles = scene.reshape(-1, 3)
+            return jnp.concatenate([to_goal, jnp.linalg.norm(to_goal)[None], qvel[:2],
+                                    obstacle_features(obstacles[:, :2], obstacles[:, 2],
+                                                      robot)])
+
+        return RLFeatures("point_nav", 5 + 3 * NUM_OBSTACLES, compute, no_inputs,
+                          mjx_inputs=lambda data, obs: {})
+
+    def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
+        """fabrics' ``examples/point_robot_urdf.py``: goal weight 0.25, one collision sphere
+        on the base; the cylinders are circles in the plane (centre at z = 0, the robot's own
+        height in its kinematics)."""
+        weight = 0.25
+        build = {
+            "op": "build", "dof": 3, "urdf": FABRICS_URDF, "root_link": "world",
+            "end_links": ["base_link"], "planner": {**FABRICS_SETTINGS, **planner},
+            "construction": "components",
+            "components": {"collision_links": ["base_link"], "number_obstacles": NUM_OBSTACLES,
+                           "goal": fabrics_goal("base_link", "world", 2, weight,
+                                                self.goal_radius)},
+            "fixed_args": {"radius_body_base_link": [ROBOT_RADIUS]}, "goal_weight": weight}
+
+        def obstacles(scene: np.ndarray) -> np.ndarray:
+            circles = np.asarray(scene).reshape(NUM_OBSTACLES, 3)
+            return np.column_stack([circles[:, :2], np.zeros(NUM_OBSTACLES), circles[:, 2]])
+
+        return FabricsProblem("PointNav", "examples/point_robot_urdf.py", 3, build,
+                              ("base_link",), obstacles)

@@ -27,13 +27,16 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["EpisodeReward", "GoalReward", "GoalRewardWeights", "PushReward", "PushRewardWeights",
+__all__ = ["GOAL_REWARD_TERMS", "EpisodeReward", "GoalReward", "GoalRewardWeights", "GoalTest",
+           "PushReward", "PushRewardWeights", "contact_addresses", "control_effort",
            "goal_reward", "goal_reward_terms", "push_alignment"]
 
 
@@ -78,36 +81,85 @@ class GoalRewardWeights:
         _check_weights(self)
 
 
-def goal_reward_terms(distance_before: float, distance_after: float, *, terminated: bool,
-                      success: bool, contact: bool, effort: float,
-                      weights: GoalRewardWeights, clearance: float = math.inf
-                      ) -> dict[str, float]:
-    """The shaped reward's terms of one step (their sum is the reward).
+# The shaped goal reward's terms (goal_reward_terms'), in order.
+GOAL_REWARD_TERMS = ("progress", "success", "contact", "clearance", "effort", "time")
+
+
+def control_effort(action: Any, ctrl_scale: Any) -> jax.Array:
+    """() ``mean((a / a_max)^2)`` of ``action`` (nu,) relative to ``ctrl_scale`` (nu,); pure
+    ``jax.numpy``."""
+    return jnp.mean((jnp.asarray(action) / jnp.asarray(ctrl_scale)) ** 2)
+
+
+def goal_reward_terms(distance_before: Any, distance_after: Any, *, terminated: Any,
+                      success: Any, contact: Any, effort: Any,
+                      weights: GoalRewardWeights, clearance: Any = math.inf
+                      ) -> dict[str, jax.Array]:
+    """The shaped reward's terms of one step (their sum is the reward), in ``jax.numpy``: the
+    one definition that the Gymnasium world (:class:`GoalReward`, jitted, on floats) and the
+    Brax environment (traced, on MJX data) both use.
 
     Args:
-        distance_before, distance_after: distance [m] of the tracked point to the goal before
-            and after the step.
-        terminated: the step ends the episode (the goal reached): phi(s') = 0 then.
-        success: the task's success was reached on this step.
-        contact: an obstacle was touched during this step.
-        effort: mean((a / a_max)^2) of the step's action.
-        weights: the terms' weights and the potential's discount.
-        clearance: the robot's distance [m] to the nearest obstacle after the step (inf: none
-            known; the clearance term is then 0).
+        distance_before, distance_after: () distance [m] of the tracked point to the goal
+            before and after the step.
+        terminated: () the step ends the episode (the goal reached): phi(s') = 0 then.
+        success: () the task's success was reached on this step.
+        contact: () an obstacle was touched during this step.
+        effort: () mean((a / a_max)^2) of the step's action (:func:`control_effort`).
+        weights: the terms' weights and the potential's discount (static under ``jit``).
+        clearance: () the robot's distance [m] to the nearest obstacle after the step (inf:
+            none known; the clearance term is then 0).
+
+    Returns:
+        name -> () float32 array, the names of :data:`GOAL_REWARD_TERMS`.
     """
     w = weights
-    phi_before = -float(distance_before)
-    phi_after = 0.0 if terminated else -float(distance_after)
-    near = (max(0.0, 1.0 - float(clearance) / w.clearance_margin)
-            if w.clearance and w.clearance_margin > 0 else 0.0)
+    on = jnp.float32(1.0)
+    phi_before = -jnp.asarray(distance_before, jnp.float32)
+    phi_after = jnp.where(terminated, 0.0, -jnp.asarray(distance_after, jnp.float32))
+    if w.clearance and w.clearance_margin > 0:
+        near = jnp.maximum(0.0, 1.0 - jnp.asarray(clearance, jnp.float32) / w.clearance_margin)
+    else:
+        near = jnp.zeros((), jnp.float32)
     return {
         "progress": w.progress * (w.gamma * phi_after - phi_before),
-        "success": w.success * float(bool(success)),
-        "contact": -w.contact * float(bool(contact)),
+        "success": w.success * jnp.where(success, on, 0.0),
+        "contact": -w.contact * jnp.where(contact, on, 0.0),
         "clearance": -w.clearance * near,
-        "effort": -w.effort * float(effort),
-        "time": -w.time,
+        "effort": -w.effort * jnp.asarray(effort, jnp.float32),
+        "time": -w.time * on,
     }
+
+
+_goal_reward_terms = jax.jit(goal_reward_terms, static_argnames="weights")
+_control_effort = jax.jit(control_effort)
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalTest:
+    """What a goal-reaching task's metrics and shaped reward read, from data of either
+    kind (``mujoco.MjData`` or MJX data: the same field names).
+
+    Attributes:
+        position: data -> the tracked point (the goal's dimensions), e.g. ``d.qpos[:2]``.
+        radius: the success radius [m] around the goal.
+        contact_sensors: ``sensordata`` addresses of the obstacles' ``contact`` sensors'
+            first reading (found).
+        clearance_geoms: the robot's collision geoms (capsules and boxes) whose gaps to the
+            task's sphere obstacles are the clearance term's distance in JAX
+            (:class:`~mppi_gym.tasks.features.ArmGaps`); None where the task has no JAX
+            clearance.
+    """
+
+    position: Callable[[Any], Any]
+    radius: float
+    contact_sensors: np.ndarray
+    clearance_geoms: tuple[int, ...] | None = None
+
+
+def contact_addresses(model: mujoco.MjModel, sensors: Sequence[str]) -> np.ndarray:
+    """(n,) the ``sensordata`` address of each named ``contact`` sensor's first reading."""
+    return np.array([int(model.sensor(name).adr[0]) for name in sensors])
 
 
 class EpisodeReward(abc.ABC):
@@ -152,8 +204,8 @@ class GoalReward(EpisodeReward):
              info: Mapping[str, Any]) -> dict[str, float]:
         distance = float(info["goal_distance"])
         count = int(info["contact_count"])
-        effort = float(np.mean((np.asarray(action, dtype=float) / self.ctrl_scale) ** 2))
-        terms = goal_reward_terms(
+        effort = _control_effort(np.asarray(action, dtype=float), self.ctrl_scale)
+        terms = _goal_reward_terms(
             self.distance, distance, terminated=bool(info.get("goal_reached",
                                                               info["is_success"])),
             success=bool(info["is_success"]), contact=count > self.contact_count,
@@ -161,7 +213,7 @@ class GoalReward(EpisodeReward):
             clearance=(self.clearance(data) if self.weights.clearance and self.clearance
                        else math.inf))
         self.distance, self.contact_count = distance, count
-        return terms
+        return {name: float(value) for name, value in terms.items()}
 
 
 def goal_reward(weights: GoalRewardWeights, data: mujoco.MjData,
