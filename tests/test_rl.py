@@ -454,8 +454,8 @@ def test_mobile_push_features_are_in_the_robots_frame(env_id):
         expected = (np.linalg.norm(np.maximum(gap, 0)) + min(gap.max(), 0)
                     - np.hypot(*world.task.obj_size[:2]))
         assert row[2] == pytest.approx(expected, abs=1e-9)
-    with pytest.raises(ValueError, match="is for OmniPushBoxTask or OmniPushSphereTask or "
-                                         "DiffDrivePushBoxTask, not for PandaPushTask"):
+    with pytest.raises(ValueError, match=r"feature map 'mobile_push' is not one of "
+                                         r"PandaPushTask's \(its maps: push\)"):
         feature_map("mobile_push", gym.make(PUSH).unwrapped.task)
     env.close()
 
@@ -473,7 +473,8 @@ def test_push_features_are_the_block_and_tip_relative_to_each_other():
     np.testing.assert_allclose(f[11:14], data.site("panda/ee").xmat.reshape(3, 3)[:, 2],
                                atol=1e-9)
     np.testing.assert_allclose(f[14:21], obs[7:14])  # the arm's joints, not the block's
-    with pytest.raises(ValueError, match="is for PandaPushTask, not for PandaReachTask"):
+    with pytest.raises(ValueError, match=r"feature map 'push' is not one of PandaReachTask's "
+                                         r"\(its maps: reach, reach_links\)"):
         feature_map("push", gym.make(REACH).unwrapped.task)
     env.close()
 
@@ -496,7 +497,8 @@ def test_feature_maps_are_the_observation_relative_to_the_robot():
     np.testing.assert_allclose(f[5:8], [*(obstacles[nearest, :2] - obs[:2]), gaps[nearest]])
     assert np.all(np.diff(f[5:].reshape(5, 3)[:, 2]) >= 0)  # nearest first
     np.testing.assert_allclose(fmap(np.stack([obs, obs])), np.stack([f, f]))
-    with pytest.raises(ValueError, match="is for PandaReachTask, not for PointNavTask"):
+    with pytest.raises(ValueError, match=r"feature map 'reach' is not one of PointNavTask's "
+                                         r"\(its maps: point_nav\)"):
         feature_map("reach", task)
     with pytest.raises(ValueError, match=r"takes observations \(23,\)"):
         fmap(np.zeros(5))

@@ -2,8 +2,9 @@
 
 A feature map is the task's (:meth:`Task.rl_features`, written once in ``jax.numpy``; see
 :mod:`mppi_gym.tasks.features` and each task module for what it holds): :class:`FeatureMap`
-gathers the arrays the map reads from MuJoCo C for each observation, calls the jitted map and
-converts its result with ``np.asarray``. A checkpoint records its map's name
+gathers the arrays the map reads from MuJoCo C for each observation, calls the jitted map in
+float64 (:func:`~mppi_gym.tasks.features.in_float64`: the numbers of the NumPy maps it
+replaces) and converts its result with ``np.asarray``. A checkpoint records its map's name
 (:func:`feature_map` rebuilds it for a world's task), and
 :class:`~mppi_gym.agents.baselines.SB3Policy` applies it before the ``VecNormalize``
 statistics, exactly as in training.
@@ -17,7 +18,7 @@ import gymnasium as gym
 import jax
 import numpy as np
 
-from mppi_gym.tasks.features import FEATURE_MAP_NAMES, RLFeatures
+from mppi_gym.tasks.features import FEATURE_MAP_NAMES, RLFeatures, in_float64
 
 __all__ = ["FEATURE_MAPS", "FeatureMap", "FeatureObservation", "feature_map"]
 
@@ -47,10 +48,11 @@ class FeatureMap:
                              f"or (n, {self.obs_dim}), got {obs.shape}")
         gather = self.features.inputs
         if obs.ndim == 1:
-            return np.asarray(self._one(obs, gather(obs)), dtype=np.float64)
+            return np.asarray(in_float64(self._one, obs, gather(obs)), dtype=np.float64)
         rows = [gather(o) for o in obs]
         arrays = {key: np.stack([row[key] for row in rows]) for key in (rows[0] if rows else {})}
-        return np.asarray(self._many(obs, arrays), dtype=np.float64).reshape(len(obs), self.dim)
+        out = in_float64(self._many, obs, arrays)
+        return np.asarray(out, dtype=np.float64).reshape(len(obs), self.dim)
 
 
 def feature_map(name: str, task: Any) -> FeatureMap:

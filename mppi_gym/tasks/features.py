@@ -12,8 +12,12 @@ A task offers its maps through :attr:`Task.feature_maps` (their names) and
 :meth:`Task.rl_features` (one :class:`RLFeatures` per name). The map itself, ``compute``, is
 pure ``jax.numpy`` on the observation and those arrays; each side gathers the arrays from its
 own data: ``inputs`` from MuJoCo C (``mujoco.MjData``, for SB3, whose feature map calls the
-jitted ``compute`` and converts the result with ``np.asarray``), ``mjx_inputs`` from MJX data
-(for Brax). So both give the same numbers, to float32 precision.
+jitted ``compute`` in float64 (:func:`in_float64`) and converts the result with
+``np.asarray``), ``mjx_inputs`` from MJX data (for Brax, float32). So both give the same
+numbers, to float32 precision, and the NumPy side those of float64 arithmetic.
+
+A map's constants belong in NumPy arrays (float64), not ``jnp`` ones made when the map is
+built (float32 unless JAX's x64 is on), so that the float64 call keeps their precision.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["FEATURE_MAP_NAMES", "ArmGaps", "RLFeatures", "no_inputs", "obstacle_features", "split"]
+__all__ = ["FEATURE_MAP_NAMES", "ArmGaps", "RLFeatures", "in_float64", "no_inputs",
+           "obstacle_features", "split"]
 
 # The feature maps of the package's tasks (each task lists its own in Task.feature_maps).
 FEATURE_MAP_NAMES = ("point_nav", "reach", "reach_links", "push", "mobile_push")
@@ -57,6 +62,15 @@ class RLFeatures:
     inputs: Callable[[np.ndarray], Arrays]
     mjx_inputs: Callable[[Any, jax.Array], Arrays] | None = None
     kinematics: bool = False
+
+
+def in_float64(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` of a (jitted) ``jax.numpy`` function in float64, as NumPy
+    arrays: JAX's x64 is switched on for this call only (``jax.enable_x64``, a thread-local
+    setting), so a NumPy caller (SB3's features, the Gymnasium world's shaped reward) gets the
+    precision of the NumPy code the function replaces, while MJX callers stay in float32."""
+    with jax.enable_x64(True):
+        return jax.tree.map(np.asarray, fn(*args, **kwargs))
 
 
 def no_inputs(obs: np.ndarray) -> Arrays:

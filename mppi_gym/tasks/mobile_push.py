@@ -356,8 +356,8 @@ class MobilePushTask(Task):
         data = mujoco.MjData(model)
         robot_body = int(model.site_bodyid[model.site("robot/center").id])
         centre_site, obj = model.site("robot/center").id, model.body("object").id
-        centres = jnp.asarray(np.array([ob.pos for ob in self.obstacles], dtype=float))
-        halves = jnp.asarray(np.array([ob.half[:2] for ob in self.obstacles], dtype=float))
+        centres = np.array([ob.pos for ob in self.obstacles], dtype=float)
+        halves = np.array([ob.half[:2] for ob in self.obstacles], dtype=float)
         obj_radius = (float(np.hypot(self.obj_size[0], self.obj_size[1])) if self.obj == "box"
                       else float(self.obj_size[0]))
         symmetry, robot_radius = self.symmetry, float(self.robot_radius)
@@ -380,7 +380,8 @@ class MobilePushTask(Task):
 
         def gaps(point: jax.Array, radius: float) -> jax.Array:
             # a box's signed distance, as the cost's
-            return box_distance(point, centres, halves) - radius
+            # (converted as traced: float64 under in_float64)
+            return box_distance(point, jnp.asarray(centres), jnp.asarray(halves)) - radius
 
         def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
             goal = split(self, obs)[2]

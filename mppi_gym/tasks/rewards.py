@@ -35,6 +35,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from mppi_gym.tasks.features import in_float64
+
 __all__ = ["GOAL_REWARD_TERMS", "EpisodeReward", "GoalReward", "GoalRewardWeights", "GoalTest",
            "PushReward", "PushRewardWeights", "contact_addresses", "control_effort",
            "goal_reward", "goal_reward_terms", "push_alignment"]
@@ -111,23 +113,25 @@ def goal_reward_terms(distance_before: Any, distance_after: Any, *, terminated: 
             none known; the clearance term is then 0).
 
     Returns:
-        name -> () float32 array, the names of :data:`GOAL_REWARD_TERMS`.
+        name -> () array (the dtype of the distances: float32 on MJX, float64 from
+        :class:`GoalReward`, which calls it under :func:`~mppi_gym.tasks.features.in_float64`),
+        the names of :data:`GOAL_REWARD_TERMS`.
     """
     w = weights
-    on = jnp.float32(1.0)
-    phi_before = -jnp.asarray(distance_before, jnp.float32)
-    phi_after = jnp.where(terminated, 0.0, -jnp.asarray(distance_after, jnp.float32))
+    phi_before = -jnp.asarray(distance_before)
+    phi_after = jnp.where(terminated, 0.0, -jnp.asarray(distance_after))
     if w.clearance and w.clearance_margin > 0:
-        near = jnp.maximum(0.0, 1.0 - jnp.asarray(clearance, jnp.float32) / w.clearance_margin)
+        near = jnp.maximum(0.0, 1.0 - jnp.asarray(clearance) / w.clearance_margin)
     else:
-        near = jnp.zeros((), jnp.float32)
+        near = jnp.zeros_like(phi_before)
+    one = jnp.ones_like(phi_before)
     return {
         "progress": w.progress * (w.gamma * phi_after - phi_before),
-        "success": w.success * jnp.where(success, on, 0.0),
-        "contact": -w.contact * jnp.where(contact, on, 0.0),
+        "success": w.success * jnp.where(success, one, 0.0),
+        "contact": -w.contact * jnp.where(contact, one, 0.0),
         "clearance": -w.clearance * near,
-        "effort": -w.effort * jnp.asarray(effort, jnp.float32),
-        "time": -w.time * on,
+        "effort": -w.effort * jnp.asarray(effort, phi_before.dtype),
+        "time": -w.time * one,
     }
 
 
@@ -146,9 +150,9 @@ class GoalTest:
         contact_sensors: ``sensordata`` addresses of the obstacles' ``contact`` sensors'
             first reading (found).
         clearance_geoms: the robot's collision geoms (capsules and boxes) whose gaps to the
-            task's sphere obstacles are the clearance term's distance in JAX
-            (:class:`~mppi_gym.tasks.features.ArmGaps`); None where the task has no JAX
-            clearance.
+            task's sphere obstacles (its scene: rows of x, y, z, radius) are the clearance
+            term's distance in JAX (:class:`~mppi_gym.tasks.features.ArmGaps`); None where the
+            task has no JAX clearance.
     """
 
     position: Callable[[Any], Any]
@@ -204,8 +208,8 @@ class GoalReward(EpisodeReward):
              info: Mapping[str, Any]) -> dict[str, float]:
         distance = float(info["goal_distance"])
         count = int(info["contact_count"])
-        effort = _control_effort(np.asarray(action, dtype=float), self.ctrl_scale)
-        terms = _goal_reward_terms(
+        effort = in_float64(_control_effort, np.asarray(action, dtype=float), self.ctrl_scale)
+        terms = in_float64(_goal_reward_terms,
             self.distance, distance, terminated=bool(info.get("goal_reached",
                                                               info["is_success"])),
             success=bool(info["is_success"]), contact=count > self.contact_count,
