@@ -1,28 +1,44 @@
 """DiffDrivePushBox: a differential-drive robot pushes the OmniPushBox box past its obstacles.
 
+## Description
 The paper's "Differential drive non-prehensile pushing" (section IV-C): the box task of
 :mod:`mppi_gym.tasks.omni_push_box` (scene, start poses "A" and "B", success) with the robot of
 :func:`~mppi_gym.robots.mobile.diff_drive_spec`: ctrl (v, omega) drives two wheels that move the
 robot only through their friction on the floor (casters free), so the robot cannot move
-sideways because its wheels grip. The paper's weights (w_Or = 3, w_a = 0.6, w_c = 100)
-but w_t = 1 (paper 0.1) and w_Op = 5 (paper 2), with the box's clearance term (w_cl = 5
-within 0.1 m) and the approach zone (0.3 m) of :mod:`mppi_gym.tasks.mobile_push` as
-OmniPushBox has them (see :class:`DiffDriveWeights`); K = 400, dt = 0.04 s; box mass and
-friction +-30 %, size sigma 5 mm.
+sideways because its wheels grip. Box mass and friction +-30 %, size sigma 5 mm.
 
-Horizon: T = 36 control steps (1.44 s; the paper: 12, 0.48 s) of one 0.04 s physics step each
-in the planner's copies (``PlannerSettings(substeps=1)``; the world keeps two 0.02 s steps), so
-a plan costs 1.5 times the paper's physics steps. With the paper's horizon every start-B
-episode tried stalled (tuning seeds 100-103 at T 12 and T 16, and the 20 held-out episodes):
-the robot pushed the box into the gap off the line to the goal, or pinned it against an
-obstacle, and stopped there, because backing off and coming round to push again takes a
-differential drive longer than the horizon sees. The clearance term and approach zone alone
-did not change that (seeds 100 and 101, both still stalled); with them and T 24 seed 101
-succeeded and 100 stalled; with T 36 all ten tuning episodes tried succeed (start B seeds
-100-105 in 4.6-10.4 s, start A seeds 100-103 in 3.2-3.9 s; benchmarks/NOTES.md).
+## Observation (33,)
+qpos (16: box 7 + chassis free joint 7 + wheels 2), qvel (14: 6 + 6 + 2), goal (3: x, y, yaw).
 
-Observation (33,): qpos (16: box 7 + chassis free joint 7 + wheels 2), qvel (14: 6 + 6 + 2),
-goal (3).
+## Action (2,)
+Forward speed v in [-1, 1] m/s and turn rate omega in [-2, 2] rad/s; dt = 0.04 s (the world:
+two 0.02 s physics steps).
+
+## Cost (:class:`DiffDriveWeights`)
+The mobile push cost of :mod:`mppi_gym.tasks.mobile_push` with the paper's weights w_Or = 3,
+w_a = 0.6, w_c = 100 (per N of obstacle contact force) but w_t = 1 and w_Op = 5 (the paper:
+0.1 and 2), the box's clearance term (w_cl = 5 within 0.1 m) and the approach zone (0.3 m), as
+OmniPushBox has them. MPPI: K = 400, T = 36 control steps (1.44 s; the paper: 12, 0.48 s) of
+one 0.04 s physics step each in the planner's copies (``PlannerSettings(substeps=1)``), so a
+plan costs 1.5 times the paper's physics steps: backing off and coming round to push again
+takes a differential drive longer than the paper's horizon sees. The runs behind these
+choices: benchmarks/NOTES.md, "Task tuning history".
+
+## Reward for RL
+The mobile push reward of :mod:`mppi_gym.tasks.mobile_push` (``reward="shaped"``); RL feature
+map ``mobile_push``.
+
+## Success
+As OmniPushBox's: the box within 0.05 m and 0.17 rad (modulo a quarter turn) of the goal
+without either obstacle ever touched (750 control steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`~mppi_gym.tasks.mobile_push.MobilePushTask`)
+``start`` ("A" or "B"; default "A"), ``goal`` ((x, y, yaw); default (1.2, 0, 0)); ``weights``,
+``mppi``, ``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's task in MuJoCo, with OmniPushBox's clearance term and approach zone, T = 36
+  on a coarser planner copy and w_t, w_Op re-tuned.
 """
 
 from __future__ import annotations
@@ -39,19 +55,15 @@ from mppi_gym.tasks.omni_push_box import GOAL, OBSTACLES, STARTS
 
 @dataclasses.dataclass(frozen=True)
 class DiffDriveWeights(MobilePushWeights):
-    """The paper's weights for the differential-drive push (figure non_prehensile_boxer), but w_t =
-    1 (paper 0.1), w_Op = 5 (paper 2) and w_cl = 5 (new). w_t: with 0.1, 2 of the first 11
-    held-out episodes of start A (seeds 1001, 1003) stalled with the robot stopped about 0.55 m
-    behind the box in the gap between the obstacles, where every turn towards the box brushed
-    obstacle 1 in some rollout and the pull to the box was too weak to pay for it; with 1 both
-    succeed (3.6 s and 2.9 s), as the omnidirectional box needed the same change
-    (benchmarks/NOTES.md). w_Op: with 2 (and the 1.44 s horizon below), 4 of the 20 held-out
-    start-B episodes (seeds 2000-2019) stalled 0.053-0.099 m short of the goal, the box aligned
-    and the robot beside it, and tuning seeds 110 and 112 crept the last centimetres in 13-14 s;
-    with 5, as OmniPushBox needed for the same stall, those two took 4.4 and 4.2 s and six
-    tuning seeds (106, 110, 112-115) all succeeded (w_Or 5 with it: seed 112 stalled). w_cl (as
-    OmniPushBox's): without it held-out start-B episodes ended with the box pinned against an
-    obstacle (seed 2000: 74 contact steps; tuning seed 100: 135).
+    """The paper's weights for the differential-drive push (figure non_prehensile_boxer) with
+    three changed, each for a kind of episode that failed without it (the runs:
+    benchmarks/NOTES.md, "Task tuning history"):
+
+    - w_t = 1 (paper 0.1): a robot stopped behind the box in the gap comes on to it, as the
+      omnidirectional box needed the same change.
+    - w_Op = 5 (paper 2): a box aligned just short of the goal is pushed the last centimetres,
+      as OmniPushBox needed for the same stall.
+    - w_cl = 5 (new, as OmniPushBox's): the box is not pinned against an obstacle.
     """
 
     robot_to_object: float = 1.0

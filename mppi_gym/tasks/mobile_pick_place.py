@@ -1,16 +1,32 @@
 """MobilePickPlace: a mobile manipulator picks a cube from a table and places it at a goal.
 
+## Description
 The paper's whole-body prehensile manipulation (section IV-B, "Prehensile manipulation with
 whole-body control"): the omnidirectional base carrying the torque-controlled Panda and its
-two-finger hand (:func:`~mppi_gym.robots.mobile_manipulator.mobile_manipulator_spec`, 12 DOF,
-11 controls: base velocity (3), arm torques (7), hand force (1, the fingers are coupled)) moves
-a 5 cm cube from table 0 to an [x, y, z] goal, by default on table 1. All 11 controls are
-sampled at once: there are no scripted phases, no pre-grasp poses and no base goals. If the cube
-falls, the same cost makes the robot pick it again from the floor. dt = 0.04 s (two 0.02 s
-physics steps).
+two-finger hand (:func:`~mppi_gym.robots.mobile_manipulator.mobile_manipulator_spec`, 12 DOF)
+moves a 5 cm cube (0.15 kg) from table 0 to an [x, y, z] goal, by default on table 1. All 11
+controls are sampled at once: there are no scripted phases, no pre-grasp poses and no base
+goals. If the cube falls, the same cost makes the robot pick it again from the floor. The cube
+has its mass and friction drawn +-30 % and its size with 5 mm Gaussian noise (the paper's
+mobile randomization), in every rollout and in the world.
 
-The cost is the paper's ``C_pick = C_dist + C_pose + C_coll + C_vel``, each term a smooth
-function of the rolled-out state (no phases)::
+Starts and goal: the robot at the origin facing +x (+-2 cm, +-0.05 rad), its arm in Franka's
+ready pose (+-0.05 rad), the hand open; the cube on table 0 (centre (1.0, 0), top 0.4 m) at
+(0.85, 0) +-2 cm, yaw +-0.3 rad; the goal on table 1 (centre (0, 1.25), top 0.4 m) at
+(0, 1.1, 0.425), 1.4 m away: the base must drive, turn the arm round and reach.
+
+## Observation (40,)
+qpos (19: cube free joint 7, base x, y, yaw, arm 7, fingers 2), qvel (18: 6 + 12), goal (3:
+x, y, z).
+
+## Action (11,)
+Base velocity (3: vx, vy in [-1, 1] m/s, wz in [-1.5, 1.5] rad/s), arm torques (7: joints 1-4
+in [-87, 87] N m, 5-7 in [-12, 12] N m), hand force (1, the fingers are coupled: [-70, 70] N);
+dt = 0.04 s (two 0.02 s physics steps).
+
+## Cost (:class:`PickPlaceWeights`)
+The paper's ``C_pick = C_dist + C_pose + C_coll + C_vel``, each term a smooth function of the
+rolled-out state (no phases)::
 
     C_dist = w_t (1 - placed) ||p_EE - p_O|| + w_r placed max(0, 0.1 - ||p_EE - p_O||)
            + w_Op ||p_G' - p_O|| - w_at exp(-(||p_G - p_O|| / 0.05)^2)
@@ -39,29 +55,29 @@ from a contact sensor on an invisible copy of each table that collides with the 
 (the cube rests on the visible one), so the cube's weight on a table is never a collision.
 
 The paper gives no weights for this task; those of :class:`PickPlaceWeights` are chosen here,
-each with its reason. The cube (5 cm, 0.15 kg) has its mass and friction drawn +-30 % and its
-size with 5 mm Gaussian noise (the paper's mobile randomization), in every rollout and in the
-world.
+each with its reason (the runs: benchmarks/NOTES.md, "Task tuning history"). MPPI: K = 1024,
+T = 12, for a GPU (the paper: K = 750 at 25 Hz); on a CPU pass fewer samples
+(``--samples``).
 
-Starts and goal: the robot at the origin facing +x (+-2 cm, +-0.05 rad), its arm in Franka's
-ready pose (+-0.05 rad), the hand open; the cube on table 0 (centre (1.0, 0), top 0.4 m) at
-(0.85, 0) +-2 cm, yaw +-0.3 rad; the goal on table 1 (centre (0, 1.25), top 0.4 m) at
-(0, 1.1, 0.425), 1.4 m away: the base must drive, turn the arm round and reach. ``goal=`` takes
-any [x, y, z] where a cube can rest: on a table top (z = 0.4 + 0.025) or on the floor
-(z = 0.025), within the arm's reach of free floor; anything else raises a ValueError.
+## Reward for RL (``reward="shaped"``)
+The push reward's potentials on the hand's and the cube's distances
+(:meth:`MobilePickPlaceTask.shaped_reward`, :data:`PICK_PLACE_REWARD`). No RL feature map.
 
-Success: the cube within 0.03 m of the goal, released (neither finger nor the hand touches it)
-and at rest (slower than 0.05 m/s). The metrics (``info``): ``is_success``, ``goal_distance``
-[m], ``cube_speed`` [m/s], ``grasped`` (both pads touch the cube), ``released``, ``lifted`` (the
-cube off every support), ``drops`` (times a lifted cube fell to the floor), ``table_contact_count``
-(steps the robot touched a table), ``time`` [s] and, once reached, ``time_to_success`` [s].
+## Success
+The cube within 0.03 m of the goal, released (neither finger nor the hand touches it) and at
+rest (slower than 0.05 m/s); success ends the episode (750 control steps at most). The metrics
+(``info``): ``is_success``, ``goal_distance`` [m], ``cube_speed`` [m/s], ``grasped`` (both
+pads touch the cube), ``released``, ``lifted`` (the cube off every support), ``drops`` (times
+a lifted cube fell to the floor), ``table_contact_count`` (steps the robot touched a table),
+``time`` [s] and, once reached, ``time_to_success`` [s].
 
-Planner defaults are for K = 1024 on a GPU (the paper: K = 750 at 25 Hz); on a CPU pass fewer
-samples (``--samples``). The weights were tuned on the CPU with K = 128 and 256 (mujoco engine).
+## Options (``gym.make(id, ...)``, :class:`MobilePickPlaceTask`)
+``goal``: any [x, y, z] where a cube can rest: on a table top (z = 0.4 + 0.025) or on the floor
+(z = 0.025), within the arm's reach of free floor; anything else raises a ValueError (default
+(0, 1.1, 0.425)); ``weights``, ``mppi``, ``randomization``, ``planner``.
 
-Observation (40,): qpos (19: cube free joint 7, base x, y, yaw, arm 7, fingers 2), qvel
-(18: 6 + 12), goal (3: x, y, z). ``reward="shaped"`` (for RL): the push reward's potentials on the
-hand's and the cube's distances (:meth:`MobilePickPlaceTask.shaped_reward`).
+## Version history
+- v0: the paper's task in MuJoCo, with the weights of :class:`PickPlaceWeights`.
 """
 
 from __future__ import annotations
@@ -111,31 +127,29 @@ PICK_PLACE_REWARD = PushRewardWeights(approach=5.0, align=0.0, push=20.0, yaw=0.
 
 @dataclasses.dataclass(frozen=True)
 class PickPlaceWeights:
-    """The cost weights, chosen here (the paper gives none for this task), tried on the CPU
-    with K = 256 (seeds >= 100):
+    """The cost weights, chosen here (the paper gives none for this task), each with its
+    reason (the runs, on the CPU at K = 128 and 256: benchmarks/NOTES.md, "Task tuning
+    history"):
 
-    - robot_to_object (w_t) 6 per m: with 2 the hand hovered 5-10 cm off the cube for seconds
-      (a centimetre nearer was worth less than the spread of the other terms over the samples);
-      with 6 it reaches the cube within a second.
+    - robot_to_object (w_t) 6 per m: a centimetre nearer the cube outweighs the spread of the
+      other terms over the samples, so the hand does not hover off it.
     - object_to_goal (w_Op) 4 per m: a held cube's progress. at_goal (w_at) 4: the bonus (a
       well 5 cm wide) must grow faster, as a held cube nears the goal, than ``placed`` turns
-      the hand's pay for closing into a charge; with 1 a held cube's cost rose from 4 to 2.5
-      cm and the cube was held 3.7-5 cm short (NOTES.md); with 4 it falls all the way in for
-      a cube down to 3.5 cm wide, and letting go costs less than holding from 2.7 cm in.
+      the hand's pay for closing into a charge; with 4 a held cube falls all the way in for a
+      cube down to 3.5 cm wide, and letting go costs less than holding from 2.7 cm in.
     - retreat (w_r) 2 per m: a placed cube is let go and left; the hand stays off it.
     - gripper 1 (per full closing): closing on a cube between the fingers is worth more than
       the noise in the arm's pose terms.
     - ee_orientation 3, ee_yaw 0.3: the hand must point down to grasp; the yaw term is small, a
       cube turned 45 deg still fits the 8 cm opening.
     - ee_height 10 per m: the hand below the cube's centre would press it into the table.
-    - arm_pose 0.5 (per rad^2, mean over joints): with 0.05 the base stopped where the arm
-      had to stretch to its limit to put the cube down, and the cube stuck on the table 0.14 m
-      short (seed 102); 0.5 brings the base nearer and the arm stays comfortable.
+    - arm_pose 0.5 (per rad^2, mean over joints): the base stops near enough that the arm need
+      not stretch to its limit to put the cube down.
     - collision (w_c) 0.1 per N: a hand resting on a table (~10 N) costs as much as 0.25 m of
       distance, a brush of the edge little.
     - arm_velocity 0.1 per (rad/s)^2, base_velocity 0.1 per m/s (and rad/s): torque control
-      with sampled torques jitters, and without a quadratic speed cost the arm swung a held cube
-      at 2 m/s and threw it (linear costs pay for any speed).
+      with sampled torques jitters, and without a quadratic speed cost a held cube is swung
+      and thrown (linear costs pay for any speed).
     """
 
     robot_to_object: float = 6.0

@@ -1,13 +1,24 @@
 """What the mobile pushing tasks share: the scene, the paper's mobile push cost, the metrics.
 
-The scene (MJCF written in code): a floor, fixed box obstacles (or walls) in the world body, a free
-object (box or ball) named ``object``, a mocap goal marker and a robot of
+## Description
+The scene (MJCF written in code): a floor, fixed box obstacles (or walls) in the world body, a
+free object (box or ball) named ``object``, a mocap goal marker and a robot of
 :mod:`mppi_gym.robots.mobile` attached under ``robot/``. Its sensors are what the cost reads:
 ``robot_pos`` (the footprint's centre), ``object_pos`` and ``object_xaxis`` (the object's body
-frame) and one ``contact_<obstacle>`` sensor per obstacle (found, force of
-its strongest contact, any partner: robot or object).
+frame) and one ``contact_<obstacle>`` sensor per obstacle (found, force of its strongest
+contact, any partner: robot or object). Each task (:mod:`~mppi_gym.tasks.omni_push_box`,
+:mod:`~mppi_gym.tasks.omni_push_sphere`, :mod:`~mppi_gym.tasks.diff_drive_push_box`) gives its
+obstacles, object, robot, start poses, goal and weights.
 
-The cost is the paper's for mobile pushing (eq. mobile_push)::
+## Observation
+qpos (the object's free joint 7, then the robot's joints), qvel (6 + the robot's), goal (3: x,
+y, yaw).
+
+## Action
+The robot's velocity commands (its actuators; see each task).
+
+## Cost (:class:`MobilePushWeights`: the paper's for the omnidirectional box)
+The paper's for mobile pushing (eq. mobile_push) with three terms added::
 
     C = w_t ||p_R - p_O|| + w_Op ||p_G - p_O|| + w_Or |psi_O - psi_G|
         + w_a (cos(alpha) + 1) min(1, ||p_G - p_O|| / r_a) + w_c sum F_obst
@@ -15,39 +26,43 @@ The cost is the paper's for mobile pushing (eq. mobile_push)::
         + w_g [object not within 0.9 x the success tolerance of position and yaw]
 
 with alpha the angle between (p_R - p_O) and (p_G - p_O). A square box looks the same after a
-quarter turn, so its yaw error is taken modulo pi/2 in the cost and the metrics alike.
+quarter turn, so its yaw error is taken modulo pi/2 in the cost and the metrics alike. The
+changes to the paper's cost (their runs: benchmarks/NOTES.md, "Task tuning history"):
 
-Three changes to the paper's cost, each made after runs failed (benchmarks/NOTES.md):
-
-- Within ``approach_radius`` (r_a) of the goal the alignment term fades: the direction to the
-  goal is undefined at the goal and swings as the object moves the last centimetres, so the
-  paper's term, constant in size, outweighed the progress left (a box stalled 8 cm short with
-  the robot beside it: any push raised the alignment cost more than it lowered the distance).
-  ``approach_radius`` 0 is the paper's term.
-- The clearance terms are new: d_O (d_R) is the gap between an obstacle and the circle around
-  the object (the robot's footprint), m the task's ``clearance_margin``. The contact-force term
-  sees an obstacle only in rollouts that touch it within the horizon, and the weighted mean of
-  rollouts that each pass beside it can still graze it; where a touch fails the episode the
-  object's term keeps a margin. The object is moved only through contact, so it drifts; the
-  robot is commanded directly, and its own term (w_clR) is separate because the circle around
-  a square footprint overstates its reach by up to 0.1 m at the sides: with that weight on, a
-  robot had to go round the box past an obstacle and stalled instead (benchmarks/NOTES.md).
-  Both weights are 0 where touching is allowed.
-- The goal term w_g is new: a step cost that only rollouts ending the step inside the success
+- Within ``approach_radius`` (r_a) of the goal the alignment term fades, since the direction
+  to the goal is undefined at the goal; ``approach_radius`` 0 is the paper's term.
+- Clearance terms: d_O (d_R) is the gap between an obstacle and the circle around the object
+  (the robot's footprint), m the task's ``clearance_margin``; they keep a margin where the
+  contact-force term sees an obstacle only in rollouts that touch it. The robot's own term
+  (w_clR) is separate because the circle around a square footprint overstates its reach by up
+  to 0.1 m at the sides. Both weights are 0 where touching is allowed.
+- The goal term w_g: a step cost that only rollouts ending the step inside the success
   tolerance escape (0.9 x position and yaw tolerance together, so that neither is traded for
-  the other). The distance term's pull is the same at 6 cm as at 1 m, and a few millimetres of
-  it weigh less than the noise of the other terms: a box aligned 5.5 cm from the goal stayed
-  there. 0 where the task has no such tolerance (``goal_region``).
+  the other). 0 where the task has no such tolerance (``goal_region``).
 
-Shaped reward for RL (``gym.make(id, reward="shaped")``,
-:class:`~mppi_gym.tasks.rewards.PushReward`, :data:`MOBILE_PUSH_REWARD`): per step
-``w (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the object in xy (w 2),
+## Reward for RL (``gym.make(id, reward="shaped")``)
+:class:`~mppi_gym.tasks.rewards.PushReward` with :data:`MOBILE_PUSH_REWARD`: per step ``w (gamma
+phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the object in xy (w 2),
 ``cos(alpha) + 1`` of the alignment term (w 1), the object's distance to the goal [m] (w 10: a
-push of about 1.8 m is worth about 18), its yaw error [rad] (w 2, modulo the symmetry; 0 for
-the ball); ``+10`` once the task succeeds (which ends the episode, phi = 0), ``-1`` on each step
-with an obstacle contact (where touching fails the episode; the ball's walls may be touched)
-and ``-0.01 mean((a / a_max)^2)``; ``gamma`` = 0.99 unless
-``reward_weights=PushRewardWeights(gamma=...)`` sets the learner's.
+push of about 1.8 m is worth about 18), its yaw error [rad] (w 2, modulo the symmetry; 0 for the
+ball); ``+10`` once the task succeeds (which ends the episode, phi = 0), ``-1`` on each step
+with an obstacle contact (where touching fails the episode; the ball's walls may be touched) and
+``-0.01 mean((a / a_max)^2)``; ``gamma`` = 0.99 unless
+``reward_weights=PushRewardWeights(gamma=...)`` sets the learner's. RL feature map:
+``mobile_push`` (:meth:`MobilePushTask.rl_features`).
+
+## Success (:class:`MobilePushMetrics`)
+The object within the task's position (and yaw) tolerance of the goal or inside its
+``goal_region``, slower than ``max_speed`` where the task sets one, and, where touching fails
+the episode, no obstacle ever touched.
+
+## Options (``gym.make(id, ...)``, :class:`MobilePushTask`)
+``start`` (a key of the task's start poses: "A" or "B"), ``goal`` ((x, y, yaw); default the
+task's, refused by a ValueError where the object cannot reach it); ``weights``, ``mppi``,
+``randomization``, ``planner``.
+
+## Version history
+- v0 (of each task): the paper's mobile push cost with the three added terms above.
 """
 
 from __future__ import annotations

@@ -1,24 +1,44 @@
 """OmniPushSphere: an omnidirectional base rolls a ball to a goal between two walls.
 
-The paper's "Omnidirectional push of a sphere" (section IV-C): the box task's robot and cost
-with a ball for the box and the paper's weights for it (w_t = 0.2, w_Op = 0.1, w_Or = 0,
-w_a = 0.1, w_c = 0.001: touching the walls is allowed, the ball may roll along them), K = 300,
-T = 8, dt = 0.04 s. The ball (24 cm across, 1 kg, rolling resistance as damping on its free
-joint) has mass and friction +-30 % and size sigma 5 mm in every rollout and in the world.
-
-Success: the ball at rest (slower than 0.05 m/s) between the walls: its centre within the
-walls' length (x within 0.3 m of the goal) and far enough from both that the whole ball lies
-between them (|y - y_goal| <= 0.30 - 0.12 m). The cost still pulls the ball to the goal point;
-the success test is the issue's "at the goal between the walls", not a radius (for the
-default goal; a goal given elsewhere keeps a rectangle of that size around it). Start poses
+## Description
+The paper's "Omnidirectional push of a sphere" (section IV-C): OmniPushBox's robot and cost
+with a ball for the box (24 cm across, 1 kg, rolling resistance as damping on its free joint),
+rolled to the goal (1.2, 0) between two walls (0.6 m long, at y = +-0.45). The ball has mass
+and friction +-30 % and size sigma 5 mm in every rollout and in the world. Start poses
 (``start=``) "A" and "B".
 
-Shaped reward for RL (``reward="shaped"``): the mobile push reward of
-:mod:`mppi_gym.tasks.mobile_push` without its contact and yaw terms (the walls may be touched;
-a ball has no yaw).
+## Observation (22,)
+qpos (10: ball free joint 7 + robot x, y, yaw), qvel (9: 6 + 3), goal (3: x, y, yaw; the yaw
+is unused).
 
-Observation (22,): qpos (10: ball free joint 7 + robot x, y, yaw), qvel (9: 6 + 3), goal
-(3: x, y, yaw; the yaw is unused).
+## Action (3,)
+As OmniPushBox's: (vx, vy) in [-1, 1] m/s in the world frame, wz in [-1.5, 1.5] rad/s;
+dt = 0.04 s.
+
+## Cost (:class:`SphereWeights`, the paper's for the ball)
+The mobile push cost of :mod:`mppi_gym.tasks.mobile_push` with w_t = 0.2, w_Op = 0.1, w_Or = 0,
+w_a = 0.1, w_c = 0.001 (touching the walls is allowed, the ball may roll along them); no
+clearance or goal term. MPPI: K = 300, T = 8.
+
+## Reward for RL
+The mobile push reward of :mod:`mppi_gym.tasks.mobile_push` (``reward="shaped"``) without its
+contact and yaw terms (the walls may be touched; a ball has no yaw); RL feature map
+``mobile_push``.
+
+## Success
+The ball at rest (slower than 0.05 m/s) between the walls: its centre within the walls' length
+(x within 0.3 m of the goal) and far enough from both that the whole ball lies between them
+(|y - y_goal| <= 0.30 - 0.12 m). The cost still pulls the ball to the goal point; success is
+"at the goal between the walls", not a radius (for the default goal; a goal given elsewhere
+keeps a rectangle of that size around it). Success ends the episode (400 control steps at
+most).
+
+## Options (``gym.make(id, ...)``, :class:`~mppi_gym.tasks.mobile_push.MobilePushTask`)
+``start`` ("A" or "B"; default "A"), ``goal`` ((x, y, yaw); default (1.2, 0, 0)); ``weights``,
+``mppi``, ``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's task in MuJoCo, success between the walls.
 """
 
 from __future__ import annotations

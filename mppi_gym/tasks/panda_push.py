@@ -1,26 +1,48 @@
 """PandaPush: a Panda with a stick pushes a square block to Pose 1 (0 deg) or Pose 2 (90 deg).
 
-The paper's experiment 4 (after Arruda et al. 2017). Joint-velocity control of the 7 arm joints
-at dt = 0.04 s (two 0.02 s physics steps). The cost is the paper's::
+## Description
+The paper's experiment 4 (after Arruda et al. 2017): the block (10 x 10 x 5 cm, 0.5 kg, on a table)
+starts at (0.45, -0.10) in the robot's base frame; Pose 1 is (0.45, 0.15, 0 deg), Pose 2
+(0.55, 0.12, 90 deg). Block mass and friction are randomized +-30 % in every rollout, and the
+world's block is drawn from the same ranges at every reset.
+
+## Observation (30,)
+qpos (14: block free joint 7 + arm 7), qvel (13: 6 + 7), goal (3: x, y, yaw).
+
+## Action (7,)
+Joint-velocity commands of the 7 arm joints [rad/s] (joints 1-4 in [-2.175, 2.175], 5-7 in
+[-2.61, 2.61]); dt = 0.04 s (two 0.02 s physics steps).
+
+## Cost (:class:`PushWeights`, the paper's)
+::
 
     C_dist       = w_t ||p_R - p_O|| + w_Op ||p_G - p_O|| + w_Or |psi_O - psi_G|
     C_push_align = w_a (cos(alpha) + 1),  alpha = angle between (p_R - p_O) and (p_G - p_O)
     C_ee_align   = w_eer ||[roll, pitch]|| + w_eeh |z_R - d_h|
 
-with p_R the stick tip, p_O / psi_O the block's position / yaw and p_G / psi_G the goal's. Block
-mass and friction are randomized +-30 % in every rollout, and the world's block is drawn from the
-same ranges at every reset. The paper's metric is ``1.5 (|dx| + |dy|) + 0.01 |dpsi|`` (radians).
+with p_R the stick tip, p_O / psi_O the block's position / yaw and p_G / psi_G the goal's;
+w_t 1, w_Op 16, w_Or 2, w_a 0.8, w_eer 0.5, w_eeh 8, d_h 0.025 m. MPPI: K = 192, T = 8.
 
-Observation (30,): qpos (14: block free joint 7 + arm 7), qvel (13: 6 + 7), goal (3: x, y, yaw).
+## Reward for RL (``gym.make(id, reward="shaped")``, :class:`~mppi_gym.tasks.rewards.PushReward`)
+Per step and per stage ``w (gamma phi(s') - phi(s))`` with ``phi = -`` the stick tip's
+distance to the block's centre (w 5), ``cos(alpha) + 1`` of the planner's alignment term (w 1),
+the block's distance to the goal [m] (w 20: a whole push is about 0.25 m, so about 5), its yaw
+error [rad] (w 1) and the tip's height error against the block's mid-height (w 5); ``+10`` once
+the push succeeds (which ends the episode, phi = 0), ``-0.01 mean((qdot_cmd / qdot_max)^2)``;
+``gamma`` = 0.99 unless ``reward_weights=PushRewardWeights(gamma=...)`` sets the learner's. RL
+feature map: ``push`` (:meth:`PandaPushTask.rl_features`).
 
-Shaped reward for RL (``gym.make(id, reward="shaped")``,
-:class:`~mppi_gym.tasks.rewards.PushReward`): per step and per stage ``w (gamma phi(s') -
-phi(s))`` with ``phi = -`` the stick tip's distance to the block's centre (w 5), ``cos(alpha) +
-1`` of the planner's alignment term (w 1), the block's distance to the goal [m] (w 20: a whole
-push is about 0.25 m, so about 5), its yaw error [rad] (w 1) and the tip's height error against
-the block's mid-height (w 5); ``+10`` once the push succeeds (which ends the episode, phi = 0),
-``-0.01 mean((qdot_cmd / qdot_max)^2)``; ``gamma`` = 0.99 unless
-``reward_weights=PushRewardWeights(gamma=...)`` sets the learner's.
+## Success
+The block settled (slower than 0.02 m/s) with the paper's metric ``1.5 (|dx| + |dy|) + 0.01
+|dpsi|`` (metres, radians) at or below ``success_cost``; success ends the episode (250 control
+steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`PandaPushTask`)
+``goal_pose`` (1 or 2; default 1), ``success_cost`` (0.02); ``weights``, ``mppi``,
+``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's experiment in MuJoCo.
 """
 
 from __future__ import annotations

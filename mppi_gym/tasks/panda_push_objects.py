@@ -1,11 +1,8 @@
 """PandaPushObjects: the Panda's stick pushes one of five objects (A-E) to one of three poses.
 
-The paper's experiment 5 (after Cong et al. 2020): the PandaPush cost, object mass and friction
-+-30 %, table friction +-90 %, object size with 2 mm Gaussian noise, in every rollout and in the
-world. Success: within 0.05 m and 0.17 rad of the goal pose, the yaw error taken modulo the
-object's symmetry (a square looks the same every 90 deg).
-
-Objects, all 5 cm tall (``object=`` "A".."E"):
+## Description
+The paper's experiment 5 (after Cong et al. 2020): PandaPush's robot and cost with one of five
+objects, all 5 cm tall (``object=`` "A".."E"):
 
 =====  ===========================================  ==========  ========
 name   shape                                        mass [kg]   symmetry
@@ -17,10 +14,36 @@ D      triangular prism, 12 cm sides                0.35        3
 E      T shape: 14 x 4 cm bar on a 4 x 8 cm stem    0.4         1
 =====  ===========================================  ==========  ========
 
-The goal is ``goal=0, 1, 2`` or, by default, drawn from the three by the episode's seed.
+Object mass and friction +-30 %, table friction +-90 %, object size with 2 mm Gaussian noise,
+in every rollout and in the world. The goal poses (x, y, yaw in the robot's base frame): 0:
+(0.45, 0.15, 0), 1: (0.55, 0.10, 45 deg), 2: (0.38, 0.12, -45 deg).
 
-Observation (30,), as PandaPush's: qpos (14: object free joint 7 + arm 7), qvel (13: 6 + 7),
-goal (3: x, y, yaw).
+## Observation (30,)
+As PandaPush's: qpos (14: object free joint 7 + arm 7), qvel (13: 6 + 7), goal (3: x, y, yaw).
+
+## Action (7,)
+As PandaPush's: joint-velocity commands of the 7 arm joints [rad/s]; dt = 0.04 s.
+
+## Cost (:class:`PushObjectsWeights`)
+PandaPush's push cost with the yaw error taken modulo the object's symmetry, and PandaPush's
+weights but w_Or 6 (3x heavier: the long B bar is turned on rotated goals too);
+``weights=PaperPushObjectsWeights()`` gives the paper's re-tuned set. MPPI: K = 256, T = 12
+(the T shape's 45 deg turn needs the longer look-ahead). No shaped reward for RL and no
+feature map: ``reward="cost"`` only.
+
+## Success
+The object settled (slower than 0.02 m/s) within ``position_tolerance`` (0.05 m) and
+``yaw_tolerance`` (0.17 rad) of the goal pose, the yaw error modulo the object's symmetry (a
+square looks the same every 90 deg); success ends the episode (200 control steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`PandaPushObjectsTask`)
+``object`` ("A".."E"; default "A"), ``goal`` (0, 1, 2, or None: drawn from the three by the
+episode's seed), ``position_tolerance``, ``yaw_tolerance`` (PandaPush's ``goal_pose`` and
+``success_cost`` are accepted, and replaced by these); ``weights``, ``mppi``, ``randomization``,
+``planner``.
+
+## Version history
+- v0: the paper's experiment in MuJoCo.
 """
 
 from __future__ import annotations

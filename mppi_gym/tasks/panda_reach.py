@@ -1,23 +1,44 @@
 """PandaReach: the 7-DOF Panda reaching a random goal among five random obstacles.
 
-The paper's benchmark 2 (localPlannerBench, Panda): joint-velocity control at dt = 0.04 s, a
-goal for the flange drawn in the workspace and five spheres (radius 0.05-0.12 m) drawn in the
-same workspace, as localPlannerBench does, touching neither the arm at its start nor the goal.
-As for the point robot, the collision cost is the contact force on the obstacles (MuJoCo
-``contact`` sensors).
-Success: the end effector within 0.05 m of the goal without ever touching an obstacle.
+## Description
+The paper's benchmark 2 (localPlannerBench, Panda): a goal for the flange (site ``panda/ee``)
+drawn in the workspace in front of the robot, at least 0.25 m from the start, and five spheres
+drawn in the same workspace, as localPlannerBench does, touching neither the arm at its start
+nor the goal (a reachability check keeps only layouts where an arm pose reaches the goal
+without touching an obstacle).
 
-Observation (37,): qpos (7), qvel (7), goal (3: x, y, z), scene (20: obstacles 5 x
-(x, y, z, radius)).
+## Observation (37,)
+qpos (7), qvel (7), goal (3: x, y, z), scene (20: obstacles 5 x (x, y, z, radius)).
 
-Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
-step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distance to the goal
-[m] (reaches are 0.25-0.8 m, so the progress of a whole reach is about the success bonus),
+## Action (7,)
+Joint-velocity commands [rad/s]: joints 1-4 in [-2.175, 2.175], joints 5-7 in [-2.61, 2.61];
+dt = 0.04 s (two 0.02 s physics steps).
+
+## Cost (:class:`ReachWeights`)
+Per control step ``w_goal ||p_EE - p_G||`` (w_goal 1 per m) plus ``w_collision sum F_obst``
+(w_collision 10 per N), F_obst the contact normal force on each obstacle read by its MuJoCo
+``contact`` sensor, as for the point robot. MPPI: K = 512, T = 10.
+
+## Reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`)
+Per step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distance to the
+goal [m] (reaches are 0.25-0.8 m, so the progress of a whole reach is about the success bonus),
 ``+10`` on success, ``-2`` on every step an obstacle touches the arm, ``-0.01 mean((qdot_cmd /
 qdot_max)^2)`` over the joint-velocity commands and ``-0.05`` per step; ``gamma`` = 0.99
 unless ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's. A clearance weight
 (``GoalRewardWeights(clearance=w, clearance_margin=m)``, off by default) adds ``-w max(0, 1 -
-d / m)`` per step, d the arm's distance to the nearest obstacle [m].
+d / m)`` per step, d the arm's distance to the nearest obstacle [m]. RL feature maps:
+``reach`` and ``reach_links`` (:meth:`PandaReachTask.rl_features`).
+
+## Success
+The end effector within 0.05 m of the goal without ever touching an obstacle; reaching the
+goal ends the episode either way (100 control steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`PandaReachTask`)
+``radius_range`` (obstacle radii, 0.05-0.12 m), ``goal_clearance`` (0.1 m: no obstacle
+surface nearer the goal); ``weights``, ``mppi``, ``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's benchmark in MuJoCo (contact-sensor collision cost).
 """
 
 from __future__ import annotations

@@ -1,22 +1,40 @@
 """PointNav: the paper's 3-DOF holonomic point robot among five random obstacles (benchmark 1).
 
-Velocity control of x, y and yaw (at most 1.5 m/s, rad/s per axis). Each episode puts the goal
-``goal_distance`` from the start in a random direction and five cylinders (radius in
-``radius_range``) at random between them, covering neither. The collision cost is the
-simulator's contact force on the obstacles (MuJoCo ``contact`` sensors), as in the paper.
-Success: within 0.1 m of the goal without ever touching an obstacle.
+## Description
+A point robot (radius 0.15 m) drives to a goal ``goal_distance`` from its start, in a random
+direction, past five cylinders placed at random between them, covering neither.
 
-Observation (23,): qpos (3: x, y, yaw), qvel (3), goal (2: x, y), scene (15: obstacles 5 x
-(x, y, radius)).
+## Observation (23,)
+qpos (3: x, y, yaw), qvel (3), goal (2: x, y), scene (15: obstacles 5 x (x, y, radius)).
 
-Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
-step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the goal [m],
-``+10`` on success, ``-2`` on every step touching an obstacle, ``-0.01 mean((a / 1.5)^2)``
-(which also keeps the yaw, which the task ignores, from spinning) and ``-0.05`` per step (the
+## Action (3,)
+Velocity commands of x, y and yaw: each in [-1.5, 1.5] (m/s, rad/s).
+
+## Cost (:class:`PointNavWeights`)
+Per control step ``w_goal ||p - p_G||`` (w_goal 1 per m, p the robot's xy) plus ``w_collision
+sum F_obst`` (w_collision 10 per N), F_obst the contact normal force on each obstacle read by
+its MuJoCo ``contact`` sensor, as in the paper. MPPI: K = 256, T = 16, dt = 0.04 s.
+
+## Reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`)
+Per step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the goal [m],
+``+10`` on success, ``-2`` on every step touching an obstacle, ``-0.01 mean((a / 1.5)^2)`` (which
+also keeps the yaw, which the task ignores, from spinning) and ``-0.05`` per step (the
 potential's discount alone would pay a robot for staying far away); ``gamma`` = 0.99 unless
 ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's. A clearance weight
 (``GoalRewardWeights(clearance=w, clearance_margin=m)``, off by default) adds ``-w max(0, 1 -
-d / m)`` per step, d the robot's gap to the nearest obstacle.
+d / m)`` per step, d the robot's gap to the nearest obstacle. RL feature map: ``point_nav``
+(:meth:`PointNavTask.rl_features`).
+
+## Success
+Within 0.1 m of the goal without ever touching an obstacle; reaching the goal ends the
+episode either way (250 control steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`PointNavTask`)
+``goal_distance`` (3.5 m), ``radius_range`` (0.2-0.5 m), ``lateral_spread`` (0.8 m: obstacles
+lie within it of the start-goal line); ``weights``, ``mppi``, ``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's benchmark in MuJoCo (contact-sensor collision cost).
 """
 
 from __future__ import annotations
