@@ -27,7 +27,7 @@ import os
 import warnings
 from collections.abc import Mapping
 from importlib import resources
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import mujoco
@@ -38,11 +38,7 @@ from mppi_gym.engines.model_edits import apply_options
 from mppi_gym.randomization import Randomization, make_variants
 from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.checks import check_cost_terms
-
-if TYPE_CHECKING:
-    from mppi_gym.tasks.fabrics import FabricsProblem
-    from mppi_gym.tasks.features import RLFeatures
-    from mppi_gym.tasks.rewards import EpisodeReward, GoalTest
+from mppi_gym.tasks.hooks import BaselineHooks
 
 __all__ = ["Episode", "EpisodeMetrics", "ObsParts", "PlannerModels", "Task", "asset_path"]
 
@@ -103,7 +99,7 @@ class NoWeights:
     """The weights of a task that declares none (its costs carry their own scales)."""
 
 
-class Task(abc.ABC):
+class Task(BaselineHooks, abc.ABC):
     """One problem: model, cost, randomization, planner defaults, episodes and success.
 
     A subclass sets the class attributes and implements :meth:`cost_terms`; a world also needs
@@ -129,10 +125,10 @@ class Task(abc.ABC):
             offers only ``reward="cost"``.
         feature_maps: the names of the task's RL feature maps (:meth:`rl_features`).
 
-    The RL baselines and fabrics ask a task for what they need through optional hooks, each
-    refusing by name where the task does not implement it: :meth:`shaped_reward`,
-    :meth:`rl_features`, :meth:`goal_test` (the goal in JAX, for Brax) and
-    :meth:`fabrics_problem`.
+    The RL baselines and fabrics ask a task for what they need through optional hooks
+    (:class:`~mppi_gym.tasks.hooks.BaselineHooks`), each refusing by name where the task does
+    not implement it: :meth:`shaped_reward`, :meth:`rl_features`, :meth:`goal_test` (the goal
+    in JAX, for Brax) and :meth:`fabrics_problem`.
 
     Args:
         weights, mppi, randomization, planner: instead of the defaults above.
@@ -148,8 +144,6 @@ class Task(abc.ABC):
     default_planner: ClassVar[PlannerSettings] = PlannerSettings()
     randomize_world: ClassVar[bool] = False
     camera: ClassVar[Mapping[str, Any]] = {}
-    default_reward_weights: ClassVar[Any] = None
-    feature_maps: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -358,7 +352,7 @@ class Task(abc.ABC):
             f"{type(self).__name__} defines no sample_episode(model, rng): a planner needs only "
             "the model and the cost, but a world (TaskEnv) needs its episodes")
 
-    def show_goal(  # noqa: B027 - optional hook: a task without a goal marker shows nothing
+    def show_goal(
         self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray
     ) -> None:
         """Put the world's goal marker (a site or mocap body) at ``goal``; default: none."""
@@ -369,68 +363,3 @@ class Task(abc.ABC):
         raise NotImplementedError(
             f"{type(self).__name__} defines no episode_metrics(model, data, episode): a world "
             "(TaskEnv) needs success and metrics (see mppi_gym.tasks.ObstacleCourseMetrics)")
-
-    # ------------------------------------------------------------------ rewards for RL
-
-    @property
-    def rewards(self) -> tuple[str, ...]:
-        """The rewards a world of this task offers: ``"cost"`` (``-cost``) always, and
-        ``"shaped"`` where the task defines :meth:`shaped_reward`."""
-        return ("cost",) if self.default_reward_weights is None else ("cost", "shaped")
-
-    def reward_weights(self, reward: str, weights: Any = None) -> Any:
-        """The weights of the world's reward option ``reward`` (None for ``"cost"``):
-        ``weights`` or the task's :attr:`default_reward_weights`; a one-line error for a
-        reward the task does not offer or weights of another type."""
-        name = type(self).__name__
-        if reward not in self.rewards:
-            raise ValueError(f"{name} has no reward {reward!r}; its rewards: "
-                             f"{', '.join(map(repr, self.rewards))}")
-        if reward == "cost":
-            if weights is not None:
-                raise ValueError(f"reward_weights apply to reward='shaped', not to "
-                                 f"reward='cost' ({name})")
-            return None
-        default = self.default_reward_weights
-        if weights is None:
-            return default
-        if not isinstance(weights, type(default)):
-            raise TypeError(f"{name}: reward_weights must be {type(default).__qualname__}, "
-                            f"got {type(weights).__name__}")
-        return weights
-
-    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
-                      weights: Any) -> EpisodeReward:
-        """A fresh shaped reward of one episode (made when the world has reset to
-        ``episode``, with :meth:`reward_weights`); see :mod:`mppi_gym.tasks.rewards`."""
-        raise NotImplementedError(
-            f"{type(self).__name__} defines no shaped reward; use reward='cost'")
-
-    # ------------------------------------------------------------------ hooks of the baselines
-
-    def rl_features(self, name: str) -> RLFeatures:
-        """The RL feature map ``name`` (one of :attr:`feature_maps`): the observation
-        re-expressed for a policy, written once in ``jax.numpy``
-        (:class:`~mppi_gym.tasks.features.RLFeatures`). Default: none."""
-        raise NotImplementedError(
-            f"{type(self).__name__} defines no RL feature map {name!r}: implement "
-            f"{type(self).__name__}.rl_features(name) returning a "
-            "mppi_gym.tasks.features.RLFeatures, and list the name in feature_maps")
-
-    def goal_test(self, model: mujoco.MjModel) -> GoalTest | None:
-        """The goal test of a goal-reaching task (tracked point, radius, contact sensors),
-        readable from MJX data as from ``mujoco.MjData``
-        (:class:`~mppi_gym.tasks.rewards.GoalTest`): what the Brax environment ends episodes
-        and pays the shaped reward by. Default None: no goal in JAX (Brax runs such a task
-        to the time limit, with ``reward="cost"`` only)."""
-        return None
-
-    def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
-        """The task as the fabrics baseline sees it (robot kinematics, collision bodies,
-        goal; :class:`~mppi_gym.tasks.fabrics.FabricsProblem`), with ``planner`` expressions
-        over the task's own settings (``ParameterizedFabricPlanner`` keyword arguments,
-        already checked by name). Default: none."""
-        raise NotImplementedError(
-            f"no fabrics problem for task {type(self).__name__}: implement "
-            f"{type(self).__name__}.fabrics_problem(planner) returning a "
-            "mppi_gym.tasks.fabrics.FabricsProblem (as PointNavTask and PandaReachTask do)")

@@ -9,9 +9,10 @@ observation and a few arrays of the robot's kinematics at the observation's stat
 own model, as MPPI uses it).
 
 A task offers its maps through :attr:`Task.feature_maps` (their names) and
-:meth:`Task.rl_features` (one :class:`RLFeatures` per name). The map itself, ``compute``, is
-pure ``jax.numpy`` on the observation and those arrays; each side gathers the arrays from its
-own data: ``inputs`` from MuJoCo C (``mujoco.MjData``, for SB3, whose feature map calls the
+:meth:`Task.rl_features` (one :class:`RLFeatures` per name); a map lives in its task's module,
+or here where several tasks share it (:func:`mobile_push_features`). The map itself,
+``compute``, is pure ``jax.numpy`` on the observation and those arrays; each side gathers the
+arrays from its own data: ``inputs`` from MuJoCo C (``mujoco.MjData``, for SB3, whose feature map calls the
 jitted ``compute`` in float64 (:func:`in_float64`) and converts the result with
 ``np.asarray``), ``mjx_inputs`` from MJX data (for Brax, float32). So both give the same
 numbers, to float32 precision, and the NumPy side those of float64 arithmetic.
@@ -31,8 +32,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["FEATURE_MAP_NAMES", "ArmGaps", "RLFeatures", "in_float64", "no_inputs",
-           "obstacle_features", "split"]
+from mppi_gym.tasks.costs import box_distance
+
+__all__ = ["FEATURE_MAP_NAMES", "ArmGaps", "RLFeatures", "in_float64", "mobile_push_features",
+           "no_inputs", "obstacle_features", "split"]
 
 # The feature maps of the package's tasks (each task lists its own in Task.feature_maps).
 FEATURE_MAP_NAMES = ("point_nav", "reach", "reach_links", "push", "mobile_push")
@@ -153,3 +156,69 @@ def split(task: Any, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, j
     a = task.nq
     b, c = a + task.nv, a + task.nv + task.goal_dim
     return obs[:a], obs[a:b], obs[b:c], obs[c:]
+
+def mobile_push_features(task: Any) -> RLFeatures:
+    """The ``mobile_push`` map of a :class:`~mppi_gym.tasks.MobilePushTask` (OmniPushBox,
+    OmniPushSphere, DiffDrivePushBox), (14 + 4 n,), n the task's obstacles: in the robot's
+    frame (its heading), object - robot (2) and its length, goal - object (2) and its length,
+    sin and cos of the object's yaw error times its symmetry (2; 0 and 1 for a round object),
+    the robot's velocity (2) and yaw rate, the object's velocity (2) and yaw rate, and per
+    obstacle, nearest to the object first: centre - robot (2), the gap between it and the
+    circle around the object, and around the robot (n x 4). The poses and velocities from the
+    model's kinematics at the observation's state (MuJoCo C only: no MJX version).
+    """
+    model = task.spec().compile()
+    data = mujoco.MjData(model)
+    robot_body = int(model.site_bodyid[model.site("robot/center").id])
+    centre_site, obj = model.site("robot/center").id, model.body("object").id
+    centres = np.array([ob.pos for ob in task.obstacles], dtype=float)
+    halves = np.array([ob.half[:2] for ob in task.obstacles], dtype=float)
+    obj_radius = (float(np.hypot(task.obj_size[0], task.obj_size[1])) if task.obj == "box"
+                  else float(task.obj_size[0]))
+    symmetry, robot_radius = task.symmetry, float(task.robot_radius)
+    robot_v, obj_v = np.zeros(6), np.zeros(6)
+
+    def inputs(obs: np.ndarray) -> dict[str, np.ndarray]:
+        parts = task.split_obs(obs)
+        data.qpos[:], data.qvel[:] = parts.qpos, parts.qvel
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_comVel(model, data)
+        body = mujoco.mjtObj.mjOBJ_BODY
+        mujoco.mj_objectVelocity(model, data, body, robot_body, robot_v, 0)
+        mujoco.mj_objectVelocity(model, data, body, obj, obj_v, 0)
+        return {"robot": data.site_xpos[centre_site][:2].copy(),
+                "heading": data.xmat[robot_body].reshape(3, 3)[:2, 0].copy(),
+                "object": data.xpos[obj][:2].copy(),
+                "xaxis": data.xmat[obj].reshape(3, 3)[:, 0].copy(),
+                "robot_velocity": robot_v.copy(), "object_velocity": obj_v.copy()}
+
+    def gaps(point: jax.Array, radius: float) -> jax.Array:
+        # a box's signed distance, as the cost's
+        # (converted as traced: float64 under in_float64)
+        return box_distance(point, jnp.asarray(centres), jnp.asarray(halves)) - radius
+
+    def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
+        goal = split(task, obs)[2]
+        robot, xy = jnp.asarray(arrays["robot"]), jnp.asarray(arrays["object"])
+        heading = jnp.asarray(arrays["heading"])
+        c, s = heading / jnp.linalg.norm(heading)
+        to_robot_frame = jnp.array([[c, s], [-s, c]])  # rotates world xy by -heading
+        xaxis = jnp.asarray(arrays["xaxis"])
+        to_obj, to_goal = xy - robot, goal[:2] - xy
+        n = max(symmetry, 1)
+        dyaw = n * (jnp.arctan2(xaxis[1], xaxis[0]) - goal[2])
+        yaw = (jnp.stack([jnp.sin(dyaw), jnp.cos(dyaw)]) if symmetry
+               else jnp.array([0.0, 1.0]))
+        robot_vel, obj_vel = (jnp.asarray(arrays["robot_velocity"]),
+                              jnp.asarray(arrays["object_velocity"]))
+        obj_gap, robot_gap = gaps(xy, obj_radius), gaps(robot, robot_radius)
+        order = jnp.argsort(obj_gap, stable=True)
+        table = jnp.column_stack([(centres - robot) @ to_robot_frame.T, obj_gap, robot_gap])
+        return jnp.concatenate([to_robot_frame @ to_obj, jnp.linalg.norm(to_obj)[None],
+                                to_robot_frame @ to_goal, jnp.linalg.norm(to_goal)[None],
+                                yaw, to_robot_frame @ robot_vel[3:5], robot_vel[2:3],
+                                to_robot_frame @ obj_vel[3:5], obj_vel[2:3],
+                                table[order].ravel()])
+
+    return RLFeatures("mobile_push", 14 + 4 * len(task.obstacles), compute, inputs)

@@ -82,7 +82,7 @@ from mppi_gym.randomization import Randomization
 from mppi_gym.robots import attach_robot
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.costs import box_distance, contact_normal_force, wrap_angle
-from mppi_gym.tasks.features import RLFeatures, split
+from mppi_gym.tasks.features import RLFeatures, mobile_push_features
 from mppi_gym.tasks.mobile_scene import ARENA, Obstacle, scene_xml
 from mppi_gym.tasks.rewards import (
     EpisodeReward,
@@ -358,70 +358,11 @@ class MobilePushTask(Task):
 
 
     def rl_features(self, name: str) -> RLFeatures:
-        """``mobile_push`` (14 + 4 n,): in the robot's frame (its heading), object - robot (2)
-        and its length, goal - object (2) and its length, sin and cos of the object's yaw
-        error times its symmetry (2; 0 and 1 for a round object), the robot's velocity (2)
-        and yaw rate, the object's velocity (2) and yaw rate, and per obstacle, nearest to the
-        object first: centre - robot (2), the gap between it and the circle around the
-        object, and around the robot (n x 4). The poses and velocities from the model's
-        kinematics at the observation's state (MuJoCo C only)."""
+        """``mobile_push`` (14 + 4 n,): the object, the goal and the obstacles in the robot's
+        frame (:func:`~mppi_gym.tasks.features.mobile_push_features`)."""
         if name not in self.feature_maps:
             return super().rl_features(name)
-        model = self.spec().compile()
-        data = mujoco.MjData(model)
-        robot_body = int(model.site_bodyid[model.site("robot/center").id])
-        centre_site, obj = model.site("robot/center").id, model.body("object").id
-        centres = np.array([ob.pos for ob in self.obstacles], dtype=float)
-        halves = np.array([ob.half[:2] for ob in self.obstacles], dtype=float)
-        obj_radius = (float(np.hypot(self.obj_size[0], self.obj_size[1])) if self.obj == "box"
-                      else float(self.obj_size[0]))
-        symmetry, robot_radius = self.symmetry, float(self.robot_radius)
-        robot_v, obj_v = np.zeros(6), np.zeros(6)
-
-        def inputs(obs: np.ndarray) -> dict[str, np.ndarray]:
-            parts = self.split_obs(obs)
-            data.qpos[:], data.qvel[:] = parts.qpos, parts.qvel
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_comPos(model, data)
-            mujoco.mj_comVel(model, data)
-            body = mujoco.mjtObj.mjOBJ_BODY
-            mujoco.mj_objectVelocity(model, data, body, robot_body, robot_v, 0)
-            mujoco.mj_objectVelocity(model, data, body, obj, obj_v, 0)
-            return {"robot": data.site_xpos[centre_site][:2].copy(),
-                    "heading": data.xmat[robot_body].reshape(3, 3)[:2, 0].copy(),
-                    "object": data.xpos[obj][:2].copy(),
-                    "xaxis": data.xmat[obj].reshape(3, 3)[:, 0].copy(),
-                    "robot_velocity": robot_v.copy(), "object_velocity": obj_v.copy()}
-
-        def gaps(point: jax.Array, radius: float) -> jax.Array:
-            # a box's signed distance, as the cost's
-            # (converted as traced: float64 under in_float64)
-            return box_distance(point, jnp.asarray(centres), jnp.asarray(halves)) - radius
-
-        def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
-            goal = split(self, obs)[2]
-            robot, xy = jnp.asarray(arrays["robot"]), jnp.asarray(arrays["object"])
-            heading = jnp.asarray(arrays["heading"])
-            c, s = heading / jnp.linalg.norm(heading)
-            to_robot_frame = jnp.array([[c, s], [-s, c]])  # rotates world xy by -heading
-            xaxis = jnp.asarray(arrays["xaxis"])
-            to_obj, to_goal = xy - robot, goal[:2] - xy
-            n = max(symmetry, 1)
-            dyaw = n * (jnp.arctan2(xaxis[1], xaxis[0]) - goal[2])
-            yaw = (jnp.stack([jnp.sin(dyaw), jnp.cos(dyaw)]) if symmetry
-                   else jnp.array([0.0, 1.0]))
-            robot_vel, obj_vel = (jnp.asarray(arrays["robot_velocity"]),
-                                  jnp.asarray(arrays["object_velocity"]))
-            obj_gap, robot_gap = gaps(xy, obj_radius), gaps(robot, robot_radius)
-            order = jnp.argsort(obj_gap, stable=True)
-            table = jnp.column_stack([(centres - robot) @ to_robot_frame.T, obj_gap, robot_gap])
-            return jnp.concatenate([to_robot_frame @ to_obj, jnp.linalg.norm(to_obj)[None],
-                                    to_robot_frame @ to_goal, jnp.linalg.norm(to_goal)[None],
-                                    yaw, to_robot_frame @ robot_vel[3:5], robot_vel[2:3],
-                                    to_robot_frame @ obj_vel[3:5], obj_vel[2:3],
-                                    table[order].ravel()])
-
-        return RLFeatures("mobile_push", 14 + 4 * len(self.obstacles), compute, inputs)
+        return mobile_push_features(self)
 
 
 def place_planar(model: mujoco.MjModel, qpos: np.ndarray, pose: Pose) -> None:

@@ -59,7 +59,7 @@ from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
-from mppi_gym.tasks.fabrics import FabricsProblem, fabrics_goal, panda_urdf
+from mppi_gym.tasks.fabrics import FabricsProblem, panda_problem
 from mppi_gym.tasks.features import ArmGaps, RLFeatures, obstacle_features, split
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
 from mppi_gym.tasks.rewards import (
@@ -83,29 +83,6 @@ OBSTACLE_HIGH = np.array([0.8, 0.6, 0.9])
 EE_SITE = "panda/ee"
 # The reach_links features' cap [m] on an obstacle's gap to the arm (mj_geomDistance's distmax).
 FAR = 2.0
-
-# fabrics (examples/panda.py with panda_config.yaml of fabrics 0.10.0): the package defaults
-# (speed-controlled forcing) with that file's limit and collision geometries, goal weight 1.
-FABRICS_SETTINGS: Mapping[str, str] = {
-    "limit_geometry": "-1.0 / (x ** 1) * xdot ** 2",
-    "limit_finsler": "1.0/(x**2) * (-0.5 * (ca.sign(xdot) - 1)) * xdot**2",
-    "collision_geometry": "-0.2 / (x ** 1) * xdot ** 2",
-    "collision_finsler": "0.2/(x**2) * (-0.5 * (ca.sign(xdot) - 1)) * xdot ** 2",
-}
-# panda_config.yaml, robot_representation.collision_links: spheres of 0.1 m on links 1-4, a
-# capsule on link 5, a sphere of 0.15 m on link 7 (links 1 and 2 do not move; fabrics skips
-# them). The example's second sub-goal (the hand's direction relative to link 7) is left out:
-# PandaReach has no orientation goal.
-FABRICS_COLLISION_LINKS: Mapping[str, Mapping[str, Mapping[str, float]]] = {
-    "panda_link1": {"sphere": {"radius": 0.1}},
-    "panda_link2": {"sphere": {"radius": 0.1}},
-    "panda_link3": {"sphere": {"radius": 0.1}},
-    "panda_link4": {"sphere": {"radius": 0.1}},
-    "panda_link5": {"capsule": {"radius": 0.01, "length": 0.05}},
-    "panda_link7": {"sphere": {"radius": 0.15}},
-}
-# The task's `ee` site (the bare flange) is URDF link panda_link8: link7 + 0.107 m along z.
-FABRICS_EE_LINK = "panda_link8"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -394,28 +371,7 @@ class PandaReachTask(Task):
                           inputs, mjx_inputs, kinematics=True)
 
     def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
-        """fabrics' ``examples/panda.py`` with ``panda_config.yaml`` (see
-        :data:`FABRICS_SETTINGS`, :data:`FABRICS_COLLISION_LINKS`); the obstacles are the
-        world's spheres."""
-        weight = 1.0
-        model = self.spec().compile()
-        ranges = np.array([model.joint(f"panda/joint{i}").range for i in range(1, 8)])
-        problem = {
-            "environment": {"number_spheres": {"static": NUM_OBSTACLES, "dynamic": 0},
-                            "number_planes": 0, "number_cuboids": {"static": 0, "dynamic": 0}},
-            "goal": {"goal_definition": fabrics_goal(FABRICS_EE_LINK, "panda_link0", 3, weight,
-                                                     self.goal_radius)},
-            "joint_limits": {"lower_limits": ranges[:, 0].tolist(),
-                             "upper_limits": ranges[:, 1].tolist()},
-            "robot_representation": {"collision_links": {k: dict(v) for k, v in
-                                                         FABRICS_COLLISION_LINKS.items()},
-                                     "self_collision_pairs": {}},
-        }
-        build = {
-            "op": "build", "dof": 7, "urdf": panda_urdf(), "root_link": "panda_link0",
-            "end_links": [FABRICS_EE_LINK], "planner": {**FABRICS_SETTINGS, **planner},
-            "construction": "problem", "problem": problem, "fixed_args": {},
-            "goal_weight": weight}
-        links = tuple(f"panda_link{i}" for i in range(1, 9))
-        return FabricsProblem("PandaReach", "examples/panda.py + panda_config.yaml", 7, build,
-                              links, lambda scene: np.asarray(scene).reshape(NUM_OBSTACLES, 4))
+        """fabrics' ``examples/panda.py`` with ``panda_config.yaml``
+        (:func:`~mppi_gym.tasks.fabrics.panda_problem`); the obstacles are the world's
+        spheres."""
+        return panda_problem(planner, self.spec().compile(), NUM_OBSTACLES, self.goal_radius)

@@ -54,7 +54,7 @@ from mppi_gym.settings import MPPIConfig
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
-from mppi_gym.tasks.fabrics import FabricsProblem, fabrics_goal
+from mppi_gym.tasks.fabrics import FabricsProblem, point_robot_problem
 from mppi_gym.tasks.features import RLFeatures, no_inputs, obstacle_features, split
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
 from mppi_gym.tasks.rewards import (
@@ -70,34 +70,6 @@ OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
 CONTACT_SENSORS = [f"contact_{name}" for name in OBSTACLES]
 OBSTACLE_HALF_HEIGHT = 0.25
 ROBOT_RADIUS = 0.15
-
-# fabrics (examples/point_robot_urdf.py of fabrics 0.10.0): the 3-DOF point robot, slides x, y
-# and a hinge about z, as the task's MJCF (kinematics only).
-FABRICS_URDF = """<?xml version="1.0"?>
-<robot name="point_nav">
-  <link name="world"/><link name="base_x"/><link name="base_y"/><link name="base_link"/>
-  <joint name="x" type="prismatic"><parent link="world"/><child link="base_x"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="-100" upper="100" effort="100" velocity="1.5"/></joint>
-  <joint name="y" type="prismatic"><parent link="base_x"/><child link="base_y"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-100" upper="100" effort="100" velocity="1.5"/></joint>
-  <joint name="yaw" type="revolute"><parent link="base_y"/><child link="base_link"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-100" upper="100" effort="100" velocity="1.5"/></joint>
-</robot>
-"""
-# Its collision geometry and Finsler structure, quadratic attractor with identity metric,
-# simply_damped forcing (examples/point_robot_urdf.py).
-FABRICS_SETTINGS: Mapping[str, str] = {
-    "collision_geometry": "-100/(1+ca.exp(3 * x - 1.5)) * xdot ** 2",
-    "collision_finsler": "100/(1+ca.exp(3 * x - 1.5)) * (1 - ca.heaviside(xdot)) * xdot ** 2",
-    "attractor_potential": "1.5 * ca.dot(x, ca.mtimes(np.identity(2), x))",
-    "attractor_metric": "ca.SX(np.identity(x.size()[0]))",
-    "forcing_type": "simply_damped",
-    "damper_beta": "3.5",
-}
-
 
 @dataclasses.dataclass(frozen=True)
 class PointNavWeights:
@@ -248,22 +220,7 @@ class PointNavTask(Task):
                           mjx_inputs=lambda data, obs: {})
 
     def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
-        """fabrics' ``examples/point_robot_urdf.py``: goal weight 0.25, one collision sphere
-        on the base; the cylinders are circles in the plane (centre at z = 0, the robot's own
-        height in its kinematics)."""
-        weight = 0.25
-        build = {
-            "op": "build", "dof": 3, "urdf": FABRICS_URDF, "root_link": "world",
-            "end_links": ["base_link"], "planner": {**FABRICS_SETTINGS, **planner},
-            "construction": "components",
-            "components": {"collision_links": ["base_link"], "number_obstacles": NUM_OBSTACLES,
-                           "goal": fabrics_goal("base_link", "world", 2, weight,
-                                                self.goal_radius)},
-            "fixed_args": {"radius_body_base_link": [ROBOT_RADIUS]}, "goal_weight": weight}
-
-        def obstacles(scene: np.ndarray) -> np.ndarray:
-            circles = np.asarray(scene).reshape(NUM_OBSTACLES, 3)
-            return np.column_stack([circles[:, :2], np.zeros(NUM_OBSTACLES), circles[:, 2]])
-
-        return FabricsProblem("PointNav", "examples/point_robot_urdf.py", 3, build,
-                              ("base_link",), obstacles)
+        """fabrics' ``examples/point_robot_urdf.py``
+        (:func:`~mppi_gym.tasks.fabrics.point_robot_problem`); the cylinders are circles in
+        the plane."""
+        return point_robot_problem(planner, NUM_OBSTACLES, ROBOT_RADIUS, self.goal_radius)
