@@ -12,8 +12,8 @@ A task offers its maps through :attr:`Task.feature_maps` (their names) and
 :meth:`Task.rl_features` (one :class:`RLFeatures` per name); a map lives in its task's module,
 or here where several tasks share it (:func:`mobile_push_features`). The map itself,
 ``compute``, is pure ``jax.numpy`` on the observation and those arrays; each side gathers the
-arrays from its own data: ``inputs`` from MuJoCo C (``mujoco.MjData``, for SB3, whose feature map calls the
-jitted ``compute`` in float64 (:func:`in_float64`) and converts the result with
+arrays from its own data: ``inputs`` from MuJoCo C (``mujoco.MjData``, for SB3, whose feature
+map calls the jitted ``compute`` in float64 (:func:`in_float64`) and converts the result with
 ``np.asarray``), ``mjx_inputs`` from MJX data (for Brax, float32). So both give the same
 numbers, to float32 precision, and the NumPy side those of float64 arithmetic.
 
