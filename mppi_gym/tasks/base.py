@@ -27,21 +27,20 @@ import os
 import warnings
 from collections.abc import Mapping
 from importlib import resources
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import mujoco
 import numpy as np
 
 from mppi_gym.engines.base import FieldEdits, SensorLayout, Trajectory
-from mppi_gym.randomization import Randomization
+from mppi_gym.engines.model_edits import apply_options
+from mppi_gym.randomization import Randomization, make_variants
 from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.checks import check_cost_terms
+from mppi_gym.tasks.hooks import BaselineHooks
 
-if TYPE_CHECKING:
-    from mppi_gym.tasks.rewards import EpisodeReward
-
-__all__ = ["Episode", "EpisodeMetrics", "ObsParts", "Task", "asset_path"]
+__all__ = ["Episode", "EpisodeMetrics", "ObsParts", "PlannerModels", "Task", "asset_path"]
 
 
 def asset_path(*parts: str) -> str:
@@ -57,6 +56,14 @@ class ObsParts:
     qvel: np.ndarray
     goal: np.ndarray
     scene: np.ndarray
+
+
+class PlannerModels(NamedTuple):
+    """The planner's model copies of a task (:meth:`Task.planner_models`)."""
+
+    model: mujoco.MjModel  # the nominal planner model (no randomization): sizes, control ranges
+    variants: list[mujoco.MjModel]  # (V,) randomized copies; rollout k uses variant k mod V
+    randomization: Randomization  # the ranges the variants were drawn from
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +99,7 @@ class NoWeights:
     """The weights of a task that declares none (its costs carry their own scales)."""
 
 
-class Task(abc.ABC):
+class Task(BaselineHooks, abc.ABC):
     """One problem: model, cost, randomization, planner defaults, episodes and success.
 
     A subclass sets the class attributes and implements :meth:`cost_terms`; a world also needs
@@ -116,6 +123,12 @@ class Task(abc.ABC):
         default_reward_weights: the weights of the task's shaped reward for RL
             (``gym.make(id, reward="shaped")``, :meth:`shaped_reward`); None where the task
             offers only ``reward="cost"``.
+        feature_maps: the names of the task's RL feature maps (:meth:`rl_features`).
+
+    The RL baselines and fabrics ask a task for what they need through optional hooks
+    (:class:`~mppi_gym.tasks.hooks.BaselineHooks`), each refusing by name where the task does
+    not implement it: :meth:`shaped_reward`, :meth:`rl_features`, :meth:`goal_test` (the goal
+    in JAX, for Brax) and :meth:`fabrics_problem`.
 
     Args:
         weights, mppi, randomization, planner: instead of the defaults above.
@@ -131,7 +144,6 @@ class Task(abc.ABC):
     default_planner: ClassVar[PlannerSettings] = PlannerSettings()
     randomize_world: ClassVar[bool] = False
     camera: ClassVar[Mapping[str, Any]] = {}
-    default_reward_weights: ClassVar[Any] = None
 
     def __init__(
         self,
@@ -234,6 +246,28 @@ class Task(abc.ABC):
         sizes = {g: v for g, v in rnd.geom_size.items() if g not in meshes}
         return dataclasses.replace(rnd, geom_size=sizes)
 
+    def planner_models(self, num_variants: int, seed: int, varies_meshes: bool = True
+                       ) -> PlannerModels:
+        """The planner's model copies: the nominal model and ``num_variants`` (V) randomized
+        variants drawn with ``seed`` from :meth:`planner_randomization` (for an engine that can
+        or cannot vary meshes, ``varies_meshes``), each compiled from :meth:`planner_spec` with
+        the planner's MjOption fields (``planner.options``) and, where ``planner.substeps``
+        differs from :attr:`substeps`, the time step ``control_dt / planner_substeps``.
+
+        Returns:
+            :class:`PlannerModels`: ``model`` (one ``mujoco.MjModel``), ``variants`` (a list
+            of V ``mujoco.MjModel``, the engine's input) and ``randomization``.
+        """
+        randomization = self.planner_randomization(varies_meshes)
+        spec = self.planner_spec()
+        nominal = spec.copy().compile()
+        variants = make_variants(spec, randomization, num_variants, seed)
+        for copy in (nominal, *variants):
+            apply_options(copy, self.planner.options)
+            if self.planner_substeps != self.substeps:
+                copy.opt.timestep = self.control_dt / self.planner_substeps
+        return PlannerModels(nominal, variants, randomization)
+
     def scene_edits(self, model: mujoco.MjModel, scene: np.ndarray) -> FieldEdits:
         """Model-field edits that put ``scene`` (scene_dim,) into a model copy (world and
         planner alike); e.g. :func:`~mppi_gym.engines.primitive_geom_edits`. They are written
@@ -318,7 +352,7 @@ class Task(abc.ABC):
             f"{type(self).__name__} defines no sample_episode(model, rng): a planner needs only "
             "the model and the cost, but a world (TaskEnv) needs its episodes")
 
-    def show_goal(  # noqa: B027 - optional hook: a task without a goal marker shows nothing
+    def show_goal(
         self, model: mujoco.MjModel, data: mujoco.MjData, goal: np.ndarray
     ) -> None:
         """Put the world's goal marker (a site or mocap body) at ``goal``; default: none."""
@@ -329,39 +363,3 @@ class Task(abc.ABC):
         raise NotImplementedError(
             f"{type(self).__name__} defines no episode_metrics(model, data, episode): a world "
             "(TaskEnv) needs success and metrics (see mppi_gym.tasks.ObstacleCourseMetrics)")
-
-    # ------------------------------------------------------------------ rewards for RL
-
-    @property
-    def rewards(self) -> tuple[str, ...]:
-        """The rewards a world of this task offers: ``"cost"`` (``-cost``) always, and
-        ``"shaped"`` where the task defines :meth:`shaped_reward`."""
-        return ("cost",) if self.default_reward_weights is None else ("cost", "shaped")
-
-    def reward_weights(self, reward: str, weights: Any = None) -> Any:
-        """The weights of the world's reward option ``reward`` (None for ``"cost"``):
-        ``weights`` or the task's :attr:`default_reward_weights`; a one-line error for a
-        reward the task does not offer or weights of another type."""
-        name = type(self).__name__
-        if reward not in self.rewards:
-            raise ValueError(f"{name} has no reward {reward!r}; its rewards: "
-                             f"{', '.join(map(repr, self.rewards))}")
-        if reward == "cost":
-            if weights is not None:
-                raise ValueError(f"reward_weights apply to reward='shaped', not to "
-                                 f"reward='cost' ({name})")
-            return None
-        default = self.default_reward_weights
-        if weights is None:
-            return default
-        if not isinstance(weights, type(default)):
-            raise TypeError(f"{name}: reward_weights must be {type(default).__qualname__}, "
-                            f"got {type(weights).__name__}")
-        return weights
-
-    def shaped_reward(self, model: mujoco.MjModel, data: mujoco.MjData, episode: Episode,
-                      weights: Any) -> EpisodeReward:
-        """A fresh shaped reward of one episode (made when the world has reset to
-        ``episode``, with :meth:`reward_weights`); see :mod:`mppi_gym.tasks.rewards`."""
-        raise NotImplementedError(
-            f"{type(self).__name__} defines no shaped reward; use reward='cost'")

@@ -1,23 +1,44 @@
 """PandaReach: the 7-DOF Panda reaching a random goal among five random obstacles.
 
-The paper's benchmark 2 (localPlannerBench, Panda): joint-velocity control at dt = 0.04 s, a
-goal for the flange drawn in the workspace and five spheres (radius 0.05-0.12 m) drawn in the
-same workspace, as localPlannerBench does, touching neither the arm at its start nor the goal.
-As for the point robot, the collision cost is the contact force on the obstacles (MuJoCo
-``contact`` sensors).
-Success: the end effector within 0.05 m of the goal without ever touching an obstacle.
+## Description
+The paper's benchmark 2 (localPlannerBench, Panda): a goal for the flange (site ``panda/ee``)
+drawn in the workspace in front of the robot, at least 0.25 m from the start, and five spheres
+drawn in the same workspace, as localPlannerBench does, touching neither the arm at its start
+nor the goal (a reachability check keeps only layouts where an arm pose reaches the goal
+without touching an obstacle).
 
-Observation (37,): qpos (7), qvel (7), goal (3: x, y, z), scene (20: obstacles 5 x
-(x, y, z, radius)).
+## Observation (37,)
+qpos (7), qvel (7), goal (3: x, y, z), scene (20: obstacles 5 x (x, y, z, radius)).
 
-Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
-step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distance to the goal
-[m] (reaches are 0.25-0.8 m, so the progress of a whole reach is about the success bonus),
+## Action (7,)
+Joint-velocity commands [rad/s]: joints 1-4 in [-2.175, 2.175], joints 5-7 in [-2.61, 2.61];
+dt = 0.04 s (two 0.02 s physics steps).
+
+## Cost (:class:`ReachWeights`)
+Per control step ``w_goal ||p_EE - p_G||`` (w_goal 1 per m) plus ``w_collision sum F_obst``
+(w_collision 10 per N), F_obst the contact normal force on each obstacle read by its MuJoCo
+``contact`` sensor, as for the point robot. MPPI: K = 512, T = 10.
+
+## Reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`)
+Per step ``20 (gamma phi(s') - phi(s))`` with ``phi = -`` the end effector's distance to the
+goal [m] (reaches are 0.25-0.8 m, so the progress of a whole reach is about the success bonus),
 ``+10`` on success, ``-2`` on every step an obstacle touches the arm, ``-0.01 mean((qdot_cmd /
 qdot_max)^2)`` over the joint-velocity commands and ``-0.05`` per step; ``gamma`` = 0.99
 unless ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's. A clearance weight
 (``GoalRewardWeights(clearance=w, clearance_margin=m)``, off by default) adds ``-w max(0, 1 -
-d / m)`` per step, d the arm's distance to the nearest obstacle [m].
+d / m)`` per step, d the arm's distance to the nearest obstacle [m]. RL feature maps:
+``reach`` and ``reach_links`` (:meth:`PandaReachTask.rl_features`).
+
+## Success
+The end effector within 0.05 m of the goal without ever touching an obstacle; reaching the
+goal ends the episode either way (100 control steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`PandaReachTask`)
+``radius_range`` (obstacle radii, 0.05-0.12 m), ``goal_clearance`` (0.1 m: no obstacle
+surface nearer the goal); ``weights``, ``mppi``, ``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's benchmark in MuJoCo (contact-sensor collision cost).
 """
 
 from __future__ import annotations
@@ -38,8 +59,16 @@ from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task, asset_path
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
+from mppi_gym.tasks.fabrics import FabricsProblem, panda_problem
+from mppi_gym.tasks.features import ArmGaps, RLFeatures, obstacle_features, split
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
-from mppi_gym.tasks.rewards import EpisodeReward, GoalRewardWeights, goal_reward
+from mppi_gym.tasks.rewards import (
+    EpisodeReward,
+    GoalRewardWeights,
+    GoalTest,
+    contact_addresses,
+    goal_reward,
+)
 
 NUM_OBSTACLES = 5
 OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
@@ -52,6 +81,8 @@ MIN_GOAL_DISTANCE = 0.25
 OBSTACLE_LOW = np.array([0.1, -0.6, 0.1])
 OBSTACLE_HIGH = np.array([0.8, 0.6, 0.9])
 EE_SITE = "panda/ee"
+# The reach_links features' cap [m] on an obstacle's gap to the arm (mj_geomDistance's distmax).
+FAR = 2.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +122,7 @@ class PandaReachTask(Task):
     goal_radius = 0.05
     default_reward_weights = GoalRewardWeights(progress=20.0, success=10.0, contact=2.0,
                                                effort=0.01, time=0.05)
+    feature_maps = ("reach", "reach_links")
     # Velocity servos 3x stiffer than the model's default (which never saturates torque):
     # reaching has no contact to be compliant in, and a stiff servo follows the plan at once.
     servo_gains: tuple[float, ...] | None = (60.0, 60.0, 60.0, 60.0, 7.0, 7.0, 7.0)
@@ -255,3 +287,91 @@ class PandaReachTask(Task):
         near = self.clearance(model, distmax=max(weights.clearance_margin, 1e-6))
         return goal_reward(weights, data, lambda d: d.site_xpos[ee], episode.goal,
                            self.ctrl_low, self.ctrl_high, clearance=near)
+
+    # ------------------------------------------------------------------ RL and fabrics hooks
+
+    def goal_test(self, model: mujoco.MjModel) -> GoalTest:
+        """The end effector (site ``panda/ee``) within :attr:`goal_radius` of the goal;
+        contact: the obstacles' sensors; clearance in JAX: the arm's collision geoms."""
+        ee = model.site(EE_SITE).id
+        return GoalTest(lambda d: d.site_xpos[ee], float(self.goal_radius),
+                        contact_addresses(model, CONTACT_SENSORS),
+                        clearance_geoms=tuple(self.arm_geoms(model)))
+
+    def rl_features(self, name: str) -> RLFeatures:
+        """``reach`` (41,): qpos (7), qvel (7), goal - hand (3), |goal - hand|, hand (3), and
+        per obstacle, nearest to the hand first: centre - hand (3) and the gap to its surface
+        (5 x 4). The hand from the model's kinematics at the observation's qpos.
+
+        ``reach_links`` (61,): the whole arm in view: ``reach``'s first 21, then per
+        obstacle, nearest to the arm first: centre - hand (3), the gap to the hand (1), the
+        arm's gap to its surface (1; the nearest of its collision geoms, capped at 2 m) and
+        centre - the arm's nearest point (3) (5 x 8). Most touches of ``reach`` policies are
+        the forearm's and the wrist's (links 5-7), which ``reach`` leaves the policy to infer
+        through the kinematics. The arm's gaps: ``mj_geomDistance`` on MuJoCo C,
+        :class:`~mppi_gym.tasks.features.ArmGaps` on MJX.
+        """
+        if name not in self.feature_maps:
+            return super().rl_features(name)
+        links = name == "reach_links"
+        model = self.spec().compile()
+        data = mujoco.MjData(model)
+        ee = model.site(EE_SITE).id
+        obstacle_ids = [model.geom(g).id for g in OBSTACLES]
+        arm = self.arm_geoms(model)
+        gaps = ArmGaps(model, arm, far=FAR)
+        fromto = np.zeros(6)
+
+        def inputs(obs: np.ndarray) -> dict[str, np.ndarray]:
+            parts = self.split_obs(obs)
+            if links:
+                apply_edits(model, self.scene_edits(model, parts.scene))
+            data.qpos[:] = parts.qpos
+            mujoco.mj_kinematics(model, data)
+            hand = data.site_xpos[ee].copy()
+            if not links:
+                return {"hand": hand}
+            arm_gap, point = np.full(NUM_OBSTACLES, FAR), np.tile(hand, (NUM_OBSTACLES, 1))
+            for i, geom in enumerate(obstacle_ids):
+                for other in arm:
+                    d = mujoco.mj_geomDistance(model, data, geom, other, FAR, fromto)
+                    if d < arm_gap[i]:
+                        # fromto: the obstacle's nearest point, then the arm geom's.
+                        arm_gap[i], point[i] = d, fromto[3:]
+            return {"hand": hand, "arm_gap": arm_gap, "arm_point": point}
+
+        def mjx_inputs(kin: Any, obs: jax.Array) -> dict[str, jax.Array]:
+            hand = kin.site_xpos[ee]
+            if not links:
+                return {"hand": hand}
+            obstacles = split(self, obs)[3].reshape(-1, 4)
+            arm_gap, point = gaps(kin, obstacles[:, :3], obstacles[:, 3])
+            # None within reach: the hand.
+            return {"hand": hand, "arm_gap": arm_gap,
+                    "arm_point": jnp.where(jnp.isnan(point), hand, point)}
+
+        def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
+            qpos, qvel, goal, scene = split(self, obs)
+            hand = jnp.asarray(arrays["hand"])
+            to_goal = goal - hand
+            obstacles = scene.reshape(-1, 4)
+            centres, radii = obstacles[:, :3], obstacles[:, 3]
+            head = [qpos, qvel, to_goal, jnp.linalg.norm(to_goal)[None], hand]
+            if not links:
+                return jnp.concatenate([*head, obstacle_features(centres, radii, hand)])
+            arm_gap = jnp.asarray(arrays["arm_gap"])
+            to_hand = centres - hand
+            table = jnp.column_stack([to_hand, jnp.linalg.norm(to_hand, axis=1) - radii,
+                                      arm_gap, centres - jnp.asarray(arrays["arm_point"])])
+            order = jnp.argsort(arm_gap, stable=True)
+            return jnp.concatenate([*head, table[order].ravel()])
+
+        per_obstacle = 8 if links else 4
+        return RLFeatures(name, self.nq + self.nv + 7 + per_obstacle * NUM_OBSTACLES, compute,
+                          inputs, mjx_inputs, kinematics=True)
+
+    def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
+        """fabrics' ``examples/panda.py`` with ``panda_config.yaml``
+        (:func:`~mppi_gym.tasks.fabrics.panda_problem`); the obstacles are the world's
+        spheres."""
+        return panda_problem(planner, self.spec().compile(), NUM_OBSTACLES, self.goal_radius)

@@ -1,22 +1,40 @@
 """PointNav: the paper's 3-DOF holonomic point robot among five random obstacles (benchmark 1).
 
-Velocity control of x, y and yaw (at most 1.5 m/s, rad/s per axis). Each episode puts the goal
-``goal_distance`` from the start in a random direction and five cylinders (radius in
-``radius_range``) at random between them, covering neither. The collision cost is the
-simulator's contact force on the obstacles (MuJoCo ``contact`` sensors), as in the paper.
-Success: within 0.1 m of the goal without ever touching an obstacle.
+## Description
+A point robot (radius 0.15 m) drives to a goal ``goal_distance`` from its start, in a random
+direction, past five cylinders placed at random between them, covering neither.
 
-Observation (23,): qpos (3: x, y, yaw), qvel (3), goal (2: x, y), scene (15: obstacles 5 x
-(x, y, radius)).
+## Observation (23,)
+qpos (3: x, y, yaw), qvel (3), goal (2: x, y), scene (15: obstacles 5 x (x, y, radius)).
 
-Shaped reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`): per
-step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the goal [m],
-``+10`` on success, ``-2`` on every step touching an obstacle, ``-0.01 mean((a / 1.5)^2)``
-(which also keeps the yaw, which the task ignores, from spinning) and ``-0.05`` per step (the
+## Action (3,)
+Velocity commands of x, y and yaw: each in [-1.5, 1.5] (m/s, rad/s).
+
+## Cost (:class:`PointNavWeights`)
+Per control step ``w_goal ||p - p_G||`` (w_goal 1 per m, p the robot's xy) plus ``w_collision
+sum F_obst`` (w_collision 10 per N), F_obst the contact normal force on each obstacle read by
+its MuJoCo ``contact`` sensor, as in the paper. MPPI: K = 256, T = 16, dt = 0.04 s.
+
+## Reward for RL (``gym.make(id, reward="shaped")``, :mod:`mppi_gym.tasks.rewards`)
+Per step ``10 (gamma phi(s') - phi(s))`` with ``phi = -`` the robot's distance to the goal [m],
+``+10`` on success, ``-2`` on every step touching an obstacle, ``-0.01 mean((a / 1.5)^2)`` (which
+also keeps the yaw, which the task ignores, from spinning) and ``-0.05`` per step (the
 potential's discount alone would pay a robot for staying far away); ``gamma`` = 0.99 unless
 ``reward_weights=GoalRewardWeights(gamma=...)`` sets the learner's. A clearance weight
 (``GoalRewardWeights(clearance=w, clearance_margin=m)``, off by default) adds ``-w max(0, 1 -
-d / m)`` per step, d the robot's gap to the nearest obstacle.
+d / m)`` per step, d the robot's gap to the nearest obstacle. RL feature map: ``point_nav``
+(:meth:`PointNavTask.rl_features`).
+
+## Success
+Within 0.1 m of the goal without ever touching an obstacle; reaching the goal ends the
+episode either way (250 control steps at most).
+
+## Options (``gym.make(id, ...)``, :class:`PointNavTask`)
+``goal_distance`` (3.5 m), ``radius_range`` (0.2-0.5 m), ``lateral_spread`` (0.8 m: obstacles
+lie within it of the start-goal line); ``weights``, ``mppi``, ``randomization``, ``planner``.
+
+## Version history
+- v0: the paper's benchmark in MuJoCo (contact-sensor collision cost).
 """
 
 from __future__ import annotations
@@ -36,15 +54,22 @@ from mppi_gym.settings import MPPIConfig
 from mppi_gym.tasks.base import Episode, EpisodeMetrics, Task
 from mppi_gym.tasks.checks import positive, positive_range
 from mppi_gym.tasks.costs import contact_normal_force
+from mppi_gym.tasks.fabrics import FabricsProblem, point_robot_problem
+from mppi_gym.tasks.features import RLFeatures, no_inputs, obstacle_features, split
 from mppi_gym.tasks.metrics import ObstacleCourseMetrics
-from mppi_gym.tasks.rewards import EpisodeReward, GoalRewardWeights, goal_reward
+from mppi_gym.tasks.rewards import (
+    EpisodeReward,
+    GoalRewardWeights,
+    GoalTest,
+    contact_addresses,
+    goal_reward,
+)
 
 NUM_OBSTACLES = 5
 OBSTACLES = [f"obstacle{i}" for i in range(NUM_OBSTACLES)]
 CONTACT_SENSORS = [f"contact_{name}" for name in OBSTACLES]
 OBSTACLE_HALF_HEIGHT = 0.25
 ROBOT_RADIUS = 0.15
-
 
 @dataclasses.dataclass(frozen=True)
 class PointNavWeights:
@@ -78,6 +103,7 @@ class PointNavTask(Task):
     goal_radius = 0.1  # success distance [m]
     default_reward_weights = GoalRewardWeights(progress=10.0, success=10.0, contact=2.0,
                                                effort=0.01, time=0.05)
+    feature_maps = ("point_nav",)
 
     def __init__(self, goal_distance: float = 3.5,
                  radius_range: tuple[float, float] = (0.2, 0.5),
@@ -165,3 +191,36 @@ class PointNavTask(Task):
         distance to the nearest obstacle for a clearance weight)."""
         return goal_reward(weights, data, lambda d: d.qpos[:2], episode.goal,
                            self.ctrl_low, self.ctrl_high, clearance=self.clearance(episode))
+
+    # ------------------------------------------------------------------ RL and fabrics hooks
+
+    def goal_test(self, model: mujoco.MjModel) -> GoalTest:
+        """The robot's xy within :attr:`goal_radius` of the goal; contact: the obstacles'
+        sensors. No clearance in JAX."""
+        return GoalTest(lambda d: d.qpos[:2], float(self.goal_radius),
+                        contact_addresses(model, CONTACT_SENSORS))
+
+    def rl_features(self, name: str) -> RLFeatures:
+        """``point_nav`` (20,): goal - robot (2), |goal - robot|, the robot's xy velocity (2),
+        and per obstacle, nearest first: centre - robot (2) and the gap to its surface
+        (5 x 3); the yaw, which the task ignores, is left out. From the observation alone."""
+        if name != "point_nav":
+            return super().rl_features(name)
+
+        def compute(obs: jax.Array, arrays: Mapping[str, Any]) -> jax.Array:
+            qpos, qvel, goal, scene = split(self, obs)
+            robot = qpos[:2]
+            to_goal = goal - robot
+            obstacles = scene.reshape(-1, 3)
+            return jnp.concatenate([to_goal, jnp.linalg.norm(to_goal)[None], qvel[:2],
+                                    obstacle_features(obstacles[:, :2], obstacles[:, 2],
+                                                      robot)])
+
+        return RLFeatures("point_nav", 5 + 3 * NUM_OBSTACLES, compute, no_inputs,
+                          mjx_inputs=lambda data, obs: {})
+
+    def fabrics_problem(self, planner: Mapping[str, str]) -> FabricsProblem:
+        """fabrics' ``examples/point_robot_urdf.py``
+        (:func:`~mppi_gym.tasks.fabrics.point_robot_problem`); the cylinders are circles in
+        the plane."""
+        return point_robot_problem(planner, NUM_OBSTACLES, ROBOT_RADIUS, self.goal_radius)
