@@ -263,8 +263,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def _latency_table(args: argparse.Namespace, variants: list[EngineVariant]) -> int:
     """``bench --table``: the latency rows into ``--json``, then LATENCY.md beside it."""
     from mppi_gym.bench.latency import TimingBudget, latency_row, row_line, write_markdown
-    from mppi_gym.reports.report import IncrementalReport
     from mppi_gym.envs.registry import TASKS
+    from mppi_gym.reports.report import IncrementalReport
 
     env_ids = args.agent or [spec.id for spec in TASKS]
     budget = TimingBudget(seconds=args.table_seconds, warmup=args.warmup)
