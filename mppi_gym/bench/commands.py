@@ -157,8 +157,8 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
                         "registered) x engine x K, act, the bare rollout and their floor, "
                         "median and p99; also rewrites LATENCY.md beside --json")
     p.add_argument("--table-seconds", type=float, default=10.0, metavar="S",
-                   help="--table: each timing runs 10 calls, then more until S seconds or "
-                        "200 calls (default 10)")
+                   help="--table: act, rollout and floor take turns, 10 rounds, then more "
+                        "until S seconds or 200 rounds (default 10)")
     p.add_argument("--agent-horizon", type=positive_int, default=None,
                    help="T for --agent (default: the task's)")
     p.set_defaults(func=cmd_bench)

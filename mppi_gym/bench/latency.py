@@ -1,18 +1,21 @@
 """The latency table (``mppi-gym bench --table``): what one planning step costs, and its floor.
 
-For each task, engine and K (at the task's own T and substeps) a row holds the median and p99
-of three timings, each over the same planner models (the agent's domain-randomized variants):
+For each task, engine and K (at the task's own T and the planner's substeps) a row holds the
+median and p99 of three timings, each over the same planner models (the agent's
+domain-randomized variants), taken in turns call by call so that a shared machine's drift moves
+all three alike:
 
 - ``act``: ``MPPIAgent.act(obs)``, a whole MPPI iteration, the world stepping with each action
   between calls (untimed) as in an episode;
-- ``rollout``: the agent's engine alone, ``engine.rollout(state, controls)``;
-- ``floor``: the least any code can spend on those rollouts with that simulator. For ``mujoco``
-  a raw ``mujoco.rollout`` of the same variants on the same threads, outputs preallocated and
-  checks skipped; for ``warp`` a plain MuJoCo Warp graph (``put_model`` of variant 0 with the
-  engine's solver iterations, ``make_data`` of K worlds, the horizon's ``mujoco_warp.step``
-  calls captured once and replayed). Both run the physics steps the planner needs: T x
-  substeps, plus the one step whose sensors read the last state (the cost of step t reads
-  x_{t+1}).
+- ``rollout``: the agent's engine alone, ``engine.rollout(state, controls)`` with the last
+  plan's controls from the last state;
+- ``floor``: the least any code can spend on those rollouts with that simulator. For
+  ``mujoco`` a raw ``mujoco.rollout`` of the same variants and controls on the same threads,
+  outputs preallocated and checks skipped; for ``warp`` a plain MuJoCo Warp graph
+  (``put_model`` of variant 0 with the engine's solver iterations, ``make_data`` of K worlds,
+  the horizon's ``mujoco_warp.step`` calls captured once and replayed, one random control per
+  world). Both run the physics steps the planner needs: T x substeps, plus the one step whose
+  sensors read the last state (the cost of step t reads x_{t+1}).
 
 ``act / floor`` is what the planner costs over the simulator: sampling, the cost, the update and
 the host round trip. :func:`write_markdown` makes LATENCY.md from every table JSON in a folder.
@@ -45,8 +48,9 @@ TABLE_KS = (256, 1024, 4096)
 
 @dataclasses.dataclass(frozen=True)
 class TimingBudget:
-    """How long each of a row's three timings runs: at least ``min_calls`` calls, then more
-    until ``seconds`` have passed or ``max_calls`` calls were made (p99 needs about 100)."""
+    """How long a row's timings run: its three calls (act, rollout, floor) take turns, at least
+    ``min_calls`` rounds, then more until ``seconds`` have passed or ``max_calls`` rounds were
+    made (p99 needs about 100)."""
 
     seconds: float = 10.0
     min_calls: int = 10
@@ -76,11 +80,18 @@ def summary_ms(times_ms: Sequence[float]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- floors
 
 
-def mujoco_floor(variants: Sequence[mujoco.MjModel], k: int, nstep: int, nthread: int,
-                 state: State, seed: int = 0) -> Callable[[], None]:
-    """A raw ``mujoco.rollout`` of K rollouts (variant k mod V) over ``nstep`` physics steps
-    from ``state``, random controls, on ``nthread`` threads: the call to time."""
+def mujoco_floor(variants: Sequence[mujoco.MjModel], controls: np.ndarray, substeps: int,
+                 nthread: int, state: State) -> Callable[[], None]:
+    """A raw ``mujoco.rollout`` of K rollouts (variant k mod V) from ``state`` on ``nthread``
+    threads, of the (K, T, nu) ``controls`` each held ``substeps`` physics steps and the last
+    one a step more (the engine's T x substeps + 1 steps, so the same contacts): the call to
+    time."""
     from mujoco import rollout
+
+    k = controls.shape[0]
+    per_step = np.repeat(np.asarray(controls, dtype=np.float64), substeps, axis=1)
+    per_step = np.ascontiguousarray(np.concatenate([per_step, per_step[:, -1:]], axis=1))
+    nstep = per_step.shape[1]
 
     models = [variants[i % len(variants)] for i in range(k)]
     m = models[0]
@@ -91,14 +102,12 @@ def mujoco_floor(variants: Sequence[mujoco.MjModel], k: int, nstep: int, nthread
     x0 = np.empty(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, data, x0, spec)
     x0 = np.tile(x0, (k, 1))
-    low, high = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
-    controls = np.random.default_rng(seed).uniform(low, high, size=(k, nstep, m.nu))
     out_state = np.empty((k, nstep, x0.shape[1]))
     out_sensors = np.empty((k, nstep, m.nsensordata))
     runner = rollout.Rollout(nthread=nthread) if nthread > 1 else None
 
     def call() -> None:
-        kwargs = dict(initial_state=x0, control=controls, state=out_state,
+        kwargs = dict(initial_state=x0, control=per_step, state=out_state,
                       sensordata=out_sensors, skip_checks=True, nstep=nstep)
         if runner is not None:
             runner.rollout(models, datas, **kwargs)
@@ -174,29 +183,19 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
         obs, _ = env.reset(seed=seed)
         for _ in range(1 + budget.warmup):  # compiles, then settles the caches
             agent.act(obs)
-        act_ms: list[float] = []
-        began = time.perf_counter()
-        while len(act_ms) < budget.max_calls and (
-                len(act_ms) < budget.min_calls or time.perf_counter() - began < budget.seconds):
-            start = time.perf_counter()
-            action = agent.act(obs)
-            act_ms.append(1e3 * (time.perf_counter() - start))
-            obs, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                obs, _ = env.reset(seed=seed)
         parts = task.split_obs(obs)
         state = State(np.asarray(parts.qpos), np.asarray(parts.qvel))
         if agent.last is None:
             raise RuntimeError("MPPIAgent.act left no diagnostics (agent.last is None)")
         controls = as_engine_input(variant.engine, np.asarray(agent.last.controls))
         engine = agent.engine
-        bare = timed_calls(lambda: block(engine.rollout(state, controls)), budget)
         # The engine's own step counts: a task's planner may take other substeps than its world.
         horizon, substeps = engine.horizon, engine.substeps
         nstep = horizon * substeps + 1
+        floor: Callable[[], None] | None = None
         if variant.engine == "mujoco":
-            floor = mujoco_floor(engine.variants, k, nstep, engine.nthread,  # type: ignore
-                                 state)
+            floor = mujoco_floor(engine.variants, np.asarray(controls), substeps,
+                                 engine.nthread, state)  # type: ignore[attr-defined]
             row["nthread"] = engine.nthread  # type: ignore[attr-defined]
         elif variant.engine == "warp":
             from mppi_gym.engines.warp.batching import engine_copies
@@ -208,15 +207,34 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
             floor = warp_floor(solver_models, k, horizon, substeps, state,
                                engine.nconmax, engine.njmax,  # type: ignore[attr-defined]
                                engine.device)  # type: ignore[attr-defined]
-        else:
-            floor = None
+        for _ in range(budget.warmup if floor is not None else 0):
+            floor()  # type: ignore[misc]
+        # The three timings interleaved call by call, so that a machine whose speed drifts
+        # (shared, throttled) moves all three alike and their ratios stay fair.
+        act_ms: list[float] = []
+        bare_ms: list[float] = []
+        floor_ms: list[float] = []
+
+        def bare() -> None:
+            block(engine.rollout(state, controls))
+
+        began = time.perf_counter()
+        while len(act_ms) < budget.max_calls and (
+                len(act_ms) < budget.min_calls or time.perf_counter() - began < budget.seconds):
+            start = time.perf_counter()
+            action = agent.act(obs)
+            act_ms.append(1e3 * (time.perf_counter() - start))
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                obs, _ = env.reset(seed=seed)
+            bare_ms += timed_calls(bare, TimingBudget(0.0, 1, 1))
+            if floor is not None:
+                floor_ms += timed_calls(floor, TimingBudget(0.0, 1, 1))
         row.update(substeps=substeps, physics_steps=nstep)
         row["act"] = summary_ms(act_ms)
-        row["rollout"] = summary_ms(bare)
+        row["rollout"] = summary_ms(bare_ms)
         if floor is not None:
-            for _ in range(budget.warmup):
-                floor()
-            row["floor"] = summary_ms(timed_calls(floor, budget))
+            row["floor"] = summary_ms(floor_ms)
             row["act_over_floor"] = row["act"]["median_ms"] / row["floor"]["median_ms"]
             row["rollout_over_floor"] = row["rollout"]["median_ms"] / row["floor"]["median_ms"]
         row["act_hz"] = 1e3 / row["act"]["median_ms"]
@@ -267,7 +285,9 @@ def write_markdown(folder: str | Path, out: str | Path | None = None) -> Path:
         "Per row: the median and p99 (ms) of a whole MPPI iteration (`act`), of the agent's "
         "engine alone (`rollout`) and of the floor: a raw `mujoco.rollout` of the same "
         "variants on the same threads (mujoco rows) or a plain MuJoCo Warp graph (warp rows), "
-        "each over the same physics steps (T x substeps + 1: the last step's sensors read x_T). "
+        "each over the same physics steps (T x substeps + 1: the last step's sensors read "
+        "x_T); the mujoco floor rolls out the same controls as the engine, the warp floor "
+        "holds one random control per world. "
         "act/floor is what the planner adds to the simulator. p99 is the largest time where n "
         "< 100.",
         "",
