@@ -411,3 +411,36 @@ def test_latency_table_rows_and_markdown(tmp_path, engine):
     import mujoco
 
     assert f"mujoco {mujoco.__version__}" in table  # the versions column
+
+
+def test_mujoco_floor_rolls_out_what_the_engine_does():
+    """The latency floor is fair: loaded with a plan's state and sampled controls, the raw
+    rollout reproduces the engine's trajectory (the same variants, steps and contacts)."""
+    import dataclasses
+
+    import gymnasium as gym
+
+    from mppi_gym.agents import MPPIAgent
+    from mppi_gym.bench.latency import MujocoFloor
+    from mppi_gym.engines import State
+
+    env = gym.make("mppi_gym/PandaPush-v0")
+    task = env.unwrapped.task
+    agent = MPPIAgent(task, dataclasses.replace(task.mppi, num_samples=12, num_variants=3,
+                                                     eta_min=1.0, eta_max=5.0),
+                      engine="mujoco")
+    obs, _ = env.reset(seed=3)
+    obs, *_ = env.step(agent.act(obs))
+    agent.act(obs)
+    parts = task.split_obs(obs)
+    state = State(np.asarray(parts.qpos), np.asarray(parts.qvel))
+    controls = np.asarray(agent.last.controls)
+    engine = agent.engine
+    traj = engine.rollout(state, controls)
+    floor = MujocoFloor(engine.variants, 12, engine.horizon, engine.substeps, 2)
+    floor.load(state, controls)
+    floor()
+    sub = engine.substeps
+    np.testing.assert_array_equal(floor.out_sensors[:, sub::sub], traj.sensordata)
+    assert len({id(m) for m in floor.models}) == 3  # rollout k uses variant k mod V
+    agent.close()

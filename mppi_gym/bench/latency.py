@@ -7,11 +7,11 @@ all three alike:
 
 - ``act``: ``MPPIAgent.act(obs)``, a whole MPPI iteration, the world stepping with each action
   between calls (untimed) as in an episode;
-- ``rollout``: the agent's engine alone, ``engine.rollout(state, controls)`` with the last
-  plan's controls from the last state;
+- ``rollout``: the agent's engine alone, ``engine.rollout(state, controls)`` of the state
+  and sampled controls that act call planned from;
 - ``floor``: the least any code can spend on those rollouts with that simulator. For
-  ``mujoco`` a raw ``mujoco.rollout`` of the same variants and controls on the same threads,
-  outputs preallocated and checks skipped; for ``warp`` a plain MuJoCo Warp graph
+  ``mujoco`` a raw ``mujoco.rollout`` of the same variants, state and controls on the same
+  threads, outputs preallocated and checks skipped; for ``warp`` a plain MuJoCo Warp graph
   (``put_model`` of variant 0 with the engine's solver iterations, ``make_data`` of K worlds,
   the horizon's ``mujoco_warp.step`` calls captured once and replayed, one random control per
   world). Both run the physics steps the planner needs: T x substeps, plus the one step whose
@@ -40,8 +40,14 @@ from mppi_gym.bench.agents import agent_config
 from mppi_gym.bench.variants import EngineVariant, as_engine_input, block
 from mppi_gym.engines import State
 
-__all__ = ["TABLE_KS", "TimingBudget", "latency_row", "mujoco_floor", "warp_floor",
-           "write_markdown"]
+__all__ = [
+    "TABLE_KS",
+    "MujocoFloor",
+    "TimingBudget",
+    "latency_row",
+    "warp_floor",
+    "write_markdown",
+]
 
 TABLE_KS = (256, 1024, 4096)
 
@@ -80,41 +86,51 @@ def summary_ms(times_ms: Sequence[float]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- floors
 
 
-def mujoco_floor(variants: Sequence[mujoco.MjModel], controls: np.ndarray, substeps: int,
-                 nthread: int, state: State) -> Callable[[], None]:
-    """A raw ``mujoco.rollout`` of K rollouts (variant k mod V) from ``state`` on ``nthread``
-    threads, of the (K, T, nu) ``controls`` each held ``substeps`` physics steps and the last
-    one a step more (the engine's T x substeps + 1 steps, so the same contacts): the call to
-    time."""
-    from mujoco import rollout
+class MujocoFloor:
+    """A raw ``mujoco.rollout`` of K rollouts (variant k mod V) on ``nthread`` threads into
+    preallocated outputs, checks skipped: the least MuJoCo C can spend on a plan's rollouts.
 
-    k = controls.shape[0]
-    per_step = np.repeat(np.asarray(controls, dtype=np.float64), substeps, axis=1)
-    per_step = np.ascontiguousarray(np.concatenate([per_step, per_step[:, -1:]], axis=1))
-    nstep = per_step.shape[1]
+    :meth:`load` (untimed) takes what one plan rolled out: the state and its (K, T, nu)
+    controls, each held ``substeps`` physics steps and the last one a step more (the engine's
+    T x substeps + 1 steps, so the same contacts); calling the floor rolls them out.
+    """
 
-    models = [variants[i % len(variants)] for i in range(k)]
-    m = models[0]
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    data = mujoco.MjData(m)
-    data.qpos[:], data.qvel[:] = state.qpos, state.qvel
-    x0 = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, data, x0, spec)
-    x0 = np.tile(x0, (k, 1))
-    out_state = np.empty((k, nstep, x0.shape[1]))
-    out_sensors = np.empty((k, nstep, m.nsensordata))
-    runner = rollout.Rollout(nthread=nthread) if nthread > 1 else None
+    def __init__(self, variants: Sequence[mujoco.MjModel], k: int, horizon: int,
+                 substeps: int, nthread: int) -> None:
+        from mujoco import rollout
 
-    def call() -> None:
-        kwargs = dict(initial_state=x0, control=per_step, state=out_state,
-                      sensordata=out_sensors, skip_checks=True, nstep=nstep)
-        if runner is not None:
-            runner.rollout(models, datas, **kwargs)
+        self.models = [variants[i % len(variants)] for i in range(k)]
+        m = self.models[0]
+        self.substeps, self.nstep = substeps, horizon * substeps + 1
+        self.datas = [mujoco.MjData(m) for _ in range(nthread)]
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.scratch = mujoco.MjData(m)
+        nstate = mujoco.mj_stateSize(m, self.spec)
+        self.x0 = np.empty((k, nstate))
+        self.controls = np.empty((k, self.nstep, m.nu))
+        self.out_state = np.empty((k, self.nstep, nstate))
+        self.out_sensors = np.empty((k, self.nstep, m.nsensordata))
+        self.runner = rollout.Rollout(nthread=nthread) if nthread > 1 else None
+        self.rollout = rollout.rollout
+
+    def load(self, state: State, controls: np.ndarray) -> None:
+        """Roll out (K, T, nu) ``controls`` from ``state`` on the next calls."""
+        m, d = self.models[0], self.scratch
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:] = state.qpos, state.qvel
+        mujoco.mj_getState(m, d, self.x0[0], self.spec)
+        self.x0[1:] = self.x0[0]
+        per_step = np.repeat(np.asarray(controls, dtype=np.float64), self.substeps, axis=1)
+        self.controls[:, :-1] = per_step
+        self.controls[:, -1] = per_step[:, -1]
+
+    def __call__(self) -> None:
+        kwargs = dict(initial_state=self.x0, control=self.controls, state=self.out_state,
+                      sensordata=self.out_sensors, skip_checks=True, nstep=self.nstep)
+        if self.runner is not None:
+            self.runner.rollout(self.models, self.datas, **kwargs)
         else:
-            rollout.rollout(models, datas[0], **kwargs)
-
-    return call
+            self.rollout(self.models, self.datas[0], **kwargs)
 
 
 def warp_floor(variants: Sequence[mujoco.MjModel], k: int, horizon: int, substeps: int,
@@ -181,55 +197,65 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
         agent = MPPIAgent(task, config, engine=variant.engine, settings=settings)
         env = gym.make(env_id)
         obs, _ = env.reset(seed=seed)
-        for _ in range(1 + budget.warmup):  # compiles, then settles the caches
-            agent.act(obs)
-        parts = task.split_obs(obs)
-        state = State(np.asarray(parts.qpos), np.asarray(parts.qvel))
+        agent.act(obs)  # compiles
         if agent.last is None:
             raise RuntimeError("MPPIAgent.act left no diagnostics (agent.last is None)")
-        controls = as_engine_input(variant.engine, np.asarray(agent.last.controls))
         engine = agent.engine
         # The engine's own step counts: a task's planner may take other substeps than its world.
         horizon, substeps = engine.horizon, engine.substeps
         nstep = horizon * substeps + 1
         floor: Callable[[], None] | None = None
+        mujoco_floor: MujocoFloor | None = None
         if variant.engine == "mujoco":
-            floor = mujoco_floor(engine.variants, np.asarray(controls), substeps,
-                                 engine.nthread, state)  # type: ignore[attr-defined]
+            floor = mujoco_floor = MujocoFloor(
+                engine.variants, k, horizon, substeps, engine.nthread)  # type: ignore[attr-defined]
             row["nthread"] = engine.nthread  # type: ignore[attr-defined]
         elif variant.engine == "warp":
             from mppi_gym.engines.warp.batching import engine_copies
 
+            parts = task.split_obs(obs)
             # The floor's model is the engine's own copy (its solver iterations, the flags
             # MuJoCo Warp takes), so both solve alike.
             solver_models = engine_copies(
                 engine.variants, settings.iterations, settings.ls_iterations)  # type: ignore
-            floor = warp_floor(solver_models, k, horizon, substeps, state,
+            floor = warp_floor(solver_models, k, horizon, substeps,
+                               State(np.asarray(parts.qpos), np.asarray(parts.qvel)),
                                engine.nconmax, engine.njmax,  # type: ignore[attr-defined]
                                engine.device)  # type: ignore[attr-defined]
-        for _ in range(budget.warmup if floor is not None else 0):
-            floor()  # type: ignore[misc]
         # The three timings interleaved call by call, so that a machine whose speed drifts
-        # (shared, throttled) moves all three alike and their ratios stay fair.
+        # (shared, throttled) moves all three alike and their ratios stay fair; the bare
+        # rollout and the mujoco floor roll out what that act call did (its state and sampled
+        # controls), so that all three meet the same contacts.
         act_ms: list[float] = []
         bare_ms: list[float] = []
         floor_ms: list[float] = []
-
-        def bare() -> None:
-            block(engine.rollout(state, controls))
-
         began = time.perf_counter()
-        while len(act_ms) < budget.max_calls and (
-                len(act_ms) < budget.min_calls or time.perf_counter() - began < budget.seconds):
+        rounds = 0
+        while rounds < budget.max_calls + budget.warmup and (
+                rounds < budget.min_calls + budget.warmup
+                or time.perf_counter() - began < budget.seconds):
+            parts = task.split_obs(obs)
+            state = State(np.asarray(parts.qpos), np.asarray(parts.qvel))
             start = time.perf_counter()
             action = agent.act(obs)
-            act_ms.append(1e3 * (time.perf_counter() - start))
+            elapsed = 1e3 * (time.perf_counter() - start)
+            controls = as_engine_input(variant.engine, np.asarray(agent.last.controls))
+            start = time.perf_counter()
+            block(engine.rollout(state, controls))
+            bare = 1e3 * (time.perf_counter() - start)
+            if mujoco_floor is not None:
+                mujoco_floor.load(state, np.asarray(controls))
+            floored = [] if floor is None else timed_calls(floor, TimingBudget(0.0, 1, 1))
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 obs, _ = env.reset(seed=seed)
-            bare_ms += timed_calls(bare, TimingBudget(0.0, 1, 1))
-            if floor is not None:
-                floor_ms += timed_calls(floor, TimingBudget(0.0, 1, 1))
+            rounds += 1
+            if rounds <= budget.warmup:  # the floor's first calls settle its caches
+                began = time.perf_counter()
+                continue
+            act_ms.append(elapsed)
+            bare_ms.append(bare)
+            floor_ms += floored
         row.update(substeps=substeps, physics_steps=nstep)
         row["act"] = summary_ms(act_ms)
         row["rollout"] = summary_ms(bare_ms)

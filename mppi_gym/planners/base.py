@@ -16,6 +16,7 @@ diagnostics and the one device round trip per round. A planner is a subclass (se
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 import warnings
@@ -260,6 +261,21 @@ class SamplingPlanner:
                                             command_buffers=self._command_buffers)
         return self._updates[key]
 
+    @staticmethod
+    def _handed_to_jax(traj: Trajectory) -> Trajectory:
+        """``traj`` with its NumPy arrays (the ``mujoco`` engine's strided float64 views)
+        made contiguous in JAX's float dtype, values unchanged: JAX converts such arrays
+        element by element, ~15x slower than NumPy's cast (4 ms of a 30 ms PointNav plan at
+        K 1024); a contiguous array of its own dtype it takes as it is."""
+        if not isinstance(traj.qpos, np.ndarray):
+            return traj  # already on the device (mjx, warp)
+
+        def cast(x: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(x, dtype=jax.dtypes.canonicalize_dtype(x.dtype))
+
+        return dataclasses.replace(traj, qpos=cast(traj.qpos), qvel=cast(traj.qvel),
+                                   sensordata=cast(traj.sensordata))
+
     def _check_obs(self, obs: Any) -> np.ndarray:
         obs = as_observation(obs)
         expected = (self.task.obs_dim,)
@@ -297,8 +313,8 @@ class SamplingPlanner:
         # only the last one's action and scalars cross to the host.
         for i in range(self.iterations - 1):
             traj = self.engine.rollout(state, current.controls)
-            out = self._jitted(False, i + 1)(traj, current.controls, self._goal[1],
-                                             current.state, self._noise)
+            out = self._jitted(False, i + 1)(self._handed_to_jax(traj), current.controls,
+                                             self._goal[1], current.state, self._noise)
             current = WarmStart(out["next_controls"], out["next_state"])
         t = time.perf_counter()
         traj = self.engine.rollout(state, current.controls)
@@ -306,8 +322,8 @@ class SamplingPlanner:
         mujoco_warnings: tuple[str, ...] = getattr(self.engine, "last_warnings", ())
         if timer is not None:
             t = mark(timer, "rollout", t)
-        out = self._jitted(True, 0)(traj, current.controls, self._goal[1], current.state,
-                                    self._noise)
+        out = self._jitted(True, 0)(self._handed_to_jax(traj), current.controls, self._goal[1],
+                                    current.state, self._noise)
         if timer is not None:
             t = mark(timer, "update", t)
         # Only the action and the scalars cross to the host, packed into one transfer; V' and
