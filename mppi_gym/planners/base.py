@@ -16,7 +16,6 @@ diagnostics and the one device round trip per round. A planner is a subclass (se
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import time
 import warnings
@@ -40,6 +39,7 @@ from mppi_gym.planners.plan import PlanDiagnostics, WarmStart
 from mppi_gym.planners.sampling import sample_noise
 from mppi_gym.planners.support import (
     as_observation,
+    handed_to_jax,
     mark,
     no_finite_rollout,
 )
@@ -261,21 +261,6 @@ class SamplingPlanner:
                                             command_buffers=self._command_buffers)
         return self._updates[key]
 
-    @staticmethod
-    def _handed_to_jax(traj: Trajectory) -> Trajectory:
-        """``traj`` with its NumPy arrays (the ``mujoco`` engine's strided float64 views)
-        made contiguous in JAX's float dtype, values unchanged: JAX converts such arrays
-        element by element, ~15x slower than NumPy's cast (4 ms of a 30 ms PointNav plan at
-        K 1024); a contiguous array of its own dtype it takes as it is."""
-        if not isinstance(traj.qpos, np.ndarray):
-            return traj  # already on the device (mjx, warp)
-
-        def cast(x: np.ndarray) -> np.ndarray:
-            return np.ascontiguousarray(x, dtype=jax.dtypes.canonicalize_dtype(x.dtype))
-
-        return dataclasses.replace(traj, qpos=cast(traj.qpos), qvel=cast(traj.qvel),
-                                   sensordata=cast(traj.sensordata))
-
     def _check_obs(self, obs: Any) -> np.ndarray:
         obs = as_observation(obs)
         expected = (self.task.obs_dim,)
@@ -313,7 +298,7 @@ class SamplingPlanner:
         # only the last one's action and scalars cross to the host.
         for i in range(self.iterations - 1):
             traj = self.engine.rollout(state, current.controls)
-            out = self._jitted(False, i + 1)(self._handed_to_jax(traj), current.controls,
+            out = self._jitted(False, i + 1)(handed_to_jax(traj), current.controls,
                                              self._goal[1], current.state, self._noise)
             current = WarmStart(out["next_controls"], out["next_state"])
         t = time.perf_counter()
@@ -322,7 +307,7 @@ class SamplingPlanner:
         mujoco_warnings: tuple[str, ...] = getattr(self.engine, "last_warnings", ())
         if timer is not None:
             t = mark(timer, "rollout", t)
-        out = self._jitted(True, 0)(self._handed_to_jax(traj), current.controls, self._goal[1],
+        out = self._jitted(True, 0)(handed_to_jax(traj), current.controls, self._goal[1],
                                     current.state, self._noise)
         if timer is not None:
             t = mark(timer, "update", t)

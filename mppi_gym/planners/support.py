@@ -1,15 +1,20 @@
-"""What the planners share beside the base class: the observation as an array, the stage
-timer's mark, the message of a plan without a finite rollout."""
+"""What the planners share beside the base class: the observation as an array, a trajectory
+as JAX takes it fastest, the stage timer's mark, the message of a plan without a finite
+rollout."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
 
+import jax
 import numpy as np
 
-__all__ = ["as_observation", "mark", "no_finite_rollout"]
+from mppi_gym.engines import Trajectory
+
+__all__ = ["as_observation", "handed_to_jax", "mark", "no_finite_rollout"]
 
 
 def as_observation(obs: Any) -> np.ndarray:
@@ -41,3 +46,18 @@ def no_finite_rollout(name: str, state_bound: float, all_diverged: bool, qvel: n
                 "the observation, and the model's timestep and solver")
     return (f"every {name} rollout has a NaN or infinite cost; check the cost terms "
             "and the state for NaN")
+
+
+def handed_to_jax(traj: Trajectory) -> Trajectory:
+    """``traj`` with its NumPy arrays (the ``mujoco`` engine's strided float64 views) made
+    contiguous in JAX's float dtype, values unchanged: JAX converts such arrays element by
+    element, ~15x slower than NumPy's cast (4 ms of a 30 ms PointNav plan at K 1024); a
+    contiguous array of its own dtype it takes as it is."""
+    if not isinstance(traj.qpos, np.ndarray):
+        return traj  # already on the device (mjx, warp)
+
+    def cast(x: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(x, dtype=jax.dtypes.canonicalize_dtype(x.dtype))
+
+    return dataclasses.replace(traj, qpos=cast(traj.qpos), qvel=cast(traj.qvel),
+                               sensordata=cast(traj.sensordata))
