@@ -14,13 +14,16 @@ PACKAGE = ROOT / "mppi_gym"
 
 # The layers from the bottom up (README "Layout"); each must never import the ones named here.
 # Above the engines and tasks: the planners and agents, the worlds (envs) over them, then the
-# evaluation loop; evaluate/, paper/ and bench/ beside one another over those; then the
-# real-time loop and the viewers; the commands on top. reports/ (JSON provenance) sits low, so
-# that every layer and script can write through it.
+# evaluation loop; cluster/ (the Ray backend, which runs that loop's episodes on workers) over
+# it; evaluate/, paper/ and bench/ beside one another over those (the first two hand cluster/
+# what to build on a worker, so it never imports them); then the real-time loop and the
+# viewers; the commands on top. reports/ (JSON provenance) sits low, so that every layer and
+# script can write through it.
 COMMANDS = ("mppi_gym.cli", "mppi_gym.cli_args")
 ROOMS = ("mppi_gym.evaluate", "mppi_gym.paper", "mppi_gym.bench")
 LIVE = ("mppi_gym.realtime", "mppi_gym.viewer")
-ABOVE_ENVS = ("mppi_gym.evaluation", *ROOMS, *LIVE, *COMMANDS)
+CLUSTER = ("mppi_gym.cluster",)
+ABOVE_ENVS = ("mppi_gym.evaluation", *CLUSTER, *ROOMS, *LIVE, *COMMANDS)
 FORBIDDEN = {
     "settings": ("mppi_gym.",),
     "randomization": ("mppi_gym.",),
@@ -34,9 +37,10 @@ FORBIDDEN = {
               *ABOVE_ENVS),
     # planners/ sits beside agents/: agents may build on the planners, never the reverse.
     "planners": ("mppi_gym.agents", "mppi_gym.envs", *ABOVE_ENVS),
-    "agents": ("mppi_gym.envs", *ROOMS, *LIVE, *COMMANDS),
-    "envs": ("mppi_gym.evaluation", *ROOMS, *LIVE, *COMMANDS),
-    "evaluation": ("mppi_gym.envs", *ROOMS, *LIVE, *COMMANDS),
+    "agents": ("mppi_gym.envs", *CLUSTER, *ROOMS, *LIVE, *COMMANDS),
+    "envs": ("mppi_gym.evaluation", *CLUSTER, *ROOMS, *LIVE, *COMMANDS),
+    "evaluation": ("mppi_gym.envs", *CLUSTER, *ROOMS, *LIVE, *COMMANDS),
+    "cluster": (*ROOMS, *LIVE, *COMMANDS),
     "evaluate": ("mppi_gym.paper", "mppi_gym.bench", *LIVE, *COMMANDS),
     "paper": ("mppi_gym.evaluate", "mppi_gym.bench", *LIVE, *COMMANDS),
     "bench": ("mppi_gym.evaluate", "mppi_gym.paper", *LIVE, *COMMANDS),
