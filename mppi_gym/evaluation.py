@@ -209,8 +209,13 @@ def episode_differences(reference: Sequence[dict[str, Any]], run: Sequence[dict[
                 if not (k.startswith("act_ms") or k == "first_act_ms")}
         for key in sorted(keys):
             a, b = ref.get(key), new.get(key)
+            if a is None and b is None:
+                continue  # a field neither has (eval's rows give every key to every row)
             if a is None or b is None:
                 out.append(f"seed {ref.get('seed')}: {key} only in {'run' if a is None else 'ref'}")
+            elif not (isinstance(a, int | float) and isinstance(b, int | float)):
+                if a != b:  # a label, a path: equal or not
+                    out.append(f"seed {ref.get('seed')}: {key} {a!r} != {b!r}")
             elif not math.isclose(float(a), float(b), rel_tol=rtol, abs_tol=atol):
                 out.append(f"seed {ref.get('seed')}: {key} {a!r} != {b!r}")
     return out

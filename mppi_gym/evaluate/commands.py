@@ -33,13 +33,15 @@ from typing import Any
 
 import numpy as np
 
+from mppi_gym.cluster.options import add_ray_arguments, cluster_options
+from mppi_gym.cluster.ray_backend import ClusterError
 from mppi_gym.envs.registry import env_id_argument
 from mppi_gym.evaluate.plots import AgentRun, plot_all, time_to_success
 from mppi_gym.reports.report import check_output_path, mean_std
 from mppi_gym.settings.arguments import non_negative_int, positive_int
 
 __all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
-           "summary_table"]
+           "safe_label", "summary_table"]
 
 REPORT = "episodes.json"
 EVAL_EXTRAS = {"matplotlib": "matplotlib", "tqdm": "tqdm"}
@@ -82,6 +84,7 @@ def _options(p: argparse.ArgumentParser) -> None:
                    help="MP4s of the first K episodes of each agent (offscreen GL)")
     p.add_argument("--json", action="store_true",
                    help="the summaries as JSON on stdout, no table and no progress bar")
+    add_ray_arguments(p)
 
 
 def add_eval_command(subparsers: Any) -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
@@ -260,7 +263,8 @@ def _strict(x: Any) -> Any:
     return x
 
 
-def _safe(label: str) -> str:
+def safe_label(label: str) -> str:
+    """``label`` as a file name (a video's)."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", label)
 
 
@@ -274,7 +278,20 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from mppi_gym.evaluation import run_episodes, summarize
     from mppi_gym.reports.report import IncrementalReport, ReportWriteError
 
-    env, agents = _setup(args)
+    ray_options = cluster_options(args)  # a --ray-* option without --ray fails here
+    cluster: Any = None
+    if ray_options is not None:
+        # Joined first: Ray missing or an address that does not answer is one line before
+        # anything is built, and Ray starts its processes before JAX runs here.
+        from mppi_gym.evaluate.distributed import open_cluster
+
+        cluster = open_cluster(ray_options, args)
+    try:
+        env, agents = _setup(args)
+    except BaseException:
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
+        raise
     out: Path = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -282,6 +299,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         for agent in agents:
             agent.close()
         env.close()
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
         raise SystemExit(f"error: --out {out}: cannot make the folder: "
                          f"{err.strerror or err}") from None
     fps = float(env.metadata.get("render_fps") or 30)
@@ -294,45 +313,56 @@ def cmd_eval(args: argparse.Namespace) -> int:
             "complete": False, "stopped": None, "env_id": args.id,
             "env_kwargs": args.env_kwargs, "seed": args.seed,
             "episodes_per_agent": args.episodes, "agents": entries, "episodes": [],
-            "files": []}, "mppi-gym " + shlex.join(args.argv))
+            "files": [], **({"cluster": cluster.describe()} if cluster else {})},
+            "mppi-gym " + shlex.join(args.argv))
     except ReportWriteError as err:
         for agent in agents:
             agent.close()
         env.close()
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
         raise SystemExit(f"error: {err}") from None
     show = progress_enabled(sys.stderr, args.json)
     runs: list[AgentRun] = []
     recorder: TraceRecorder | None = None
     code = 0
     try:
-        for agent, entry in zip(agents, entries, strict=True):
-            label = agent.spec.label
+        if cluster is not None:
+            from mppi_gym.evaluate.distributed import run_on_cluster
 
-            def open_video(seed: int, label: str = label) -> Mp4Writer:
-                return Mp4Writer(out / "videos" / f"{_safe(label)}_seed{seed}.mp4", fps)
+            run_on_cluster(cluster, args, agents, entries, runs, report, fps, dt, show)
+        else:
+            for agent, entry in zip(agents, entries, strict=True):
+                label = agent.spec.label
 
-            recorder = TraceRecorder(args.video, open_video, render_frame)
-            run = AgentRun(label, [], recorder.traces)
-            runs.append(run)
-            if not quiet:
-                print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
-                      file=sys.stderr)
-            with tqdm(total=args.episodes, desc=label, unit="episode", file=sys.stderr,
-                      disable=not show, dynamic_ncols=True) as bar:
+                def open_video(seed: int, label: str = label) -> Mp4Writer:
+                    return Mp4Writer(out / "videos" / f"{safe_label(label)}_seed{seed}.mp4", fps)
 
-                def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
-                         bar: Any = bar, recorder: TraceRecorder = recorder) -> None:
-                    run.results.append(result)
-                    trace = recorder.traces[i]
-                    entry["summary"] = summarize(run.results)
-                    report.add("episodes", episode_record(run.label, result, dt, trace.video,
-                                                          out, trace.effort))
-                    bar.update(1)
-                    bar.set_postfix(successes=sum(r.is_success for r in run.results))
+                recorder = TraceRecorder(args.video, open_video, render_frame)
+                run = AgentRun(label, [], recorder.traces)
+                runs.append(run)
+                if not quiet:
+                    print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
+                          file=sys.stderr)
+                with tqdm(total=args.episodes, desc=label, unit="episode", file=sys.stderr,
+                          disable=not show, dynamic_ncols=True) as bar:
 
-                run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
-                             recorder=recorder)
+                    def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
+                             bar: Any = bar, recorder: TraceRecorder = recorder) -> None:
+                        run.results.append(result)
+                        trace = recorder.traces[i]
+                        entry["summary"] = summarize(run.results)
+                        report.add("episodes", episode_record(run.label, result, dt, trace.video,
+                                                              out, trace.effort))
+                        bar.update(1)
+                        bar.set_postfix(successes=sum(r.is_success for r in run.results))
+
+                    run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
+                                 recorder=recorder)
     except ReportWriteError as err:  # the path passed its check, the system refused later
+        raise SystemExit(f"error: {err}") from None
+    except ClusterError as err:  # e.g. an episode that kept killing its workers
+        report.update(stopped=f"{type(err).__name__}: {err}")
         raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:
         report.doc["stopped"] = "KeyboardInterrupt"
@@ -347,6 +377,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
             agent.close()
         env.close()
         release_renderer(env)
+        if cluster is not None:
+            report.doc["cluster"] = cluster.describe()
+            cluster.__exit__(None, None, None)
     files = [str(p.relative_to(out)) for p in plot_all(runs, out)]
     files += sorted(str(t.video.relative_to(out)) for r in runs for t in r.traces if t.video)
     _same_keys(report.doc["episodes"])

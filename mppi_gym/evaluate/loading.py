@@ -175,6 +175,12 @@ class RandomPolicy:
                                           else [self.seed, self._episodes])
         self._episodes += 1
 
+    def start_episode(self, index: int) -> None:
+        """Make the next ``reset()`` start the draws of episode ``index`` of a sequential run,
+        so that a worker given that one episode (:mod:`mppi_gym.cluster`) draws what the
+        sequential loop would."""
+        self._episodes = index
+
     def act(self, obs: Any) -> np.ndarray:
         """(nu,) action, whatever the observation."""
         return self._rng.uniform(self.low, self.high).astype(np.float32)
