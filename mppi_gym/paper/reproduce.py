@@ -5,6 +5,7 @@
     mppi-gym reproduce --quick --only 1_point_nav --out /tmp/smoke
     mppi-gym reproduce --import benchmarks/cpu/reach_mujoco_kdefault.json
     mppi-gym reproduce --report                 # the tables from the runs there, nothing run
+    mppi-gym reproduce --ray auto               # each row's episodes on a Ray cluster's workers
 
 Each row of :mod:`~mppi_gym.paper.rows` runs on the chosen engine through the one evaluation
 loop into ``OUT/runs/<row>_<engine>.json`` (:mod:`~mppi_gym.paper.execute`); a row whose run
@@ -13,8 +14,10 @@ pieces and on several machines (``--force`` makes it again). ``--import`` takes 
 instead, each only where its settings are a row's (refused, with the difference, otherwise; a
 refusal is kept in ``OUT/refused.json`` so that the tables say so). Then ``OUT/results.json``
 and ``OUT/RESULTS.md`` are written from every run under ``OUT``; a row without a run is "not
-run". ``--quick`` is a smoke check: 2 episodes, K 16 and 30-step episodes per row, written to
-``--out`` or a new temporary folder, never to the committed runs.
+run". ``--ray [ADDRESS]`` runs each MPPI row's episodes on Ray workers
+(:mod:`mppi_gym.cluster`), into the same run files with the same results. ``--quick`` is a
+smoke check: 2 episodes, K 16 and 30-step episodes per row, written to ``--out`` or a new
+temporary folder, never to the committed runs.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from mppi_gym.cluster.options import add_ray_arguments, cluster_options
+from mppi_gym.cluster.ray_backend import ClusterError
 from mppi_gym.reports.report import check_output_path, write_json
 
 __all__ = ["DEFAULT_OUT", "add_reproduce_command", "cmd_reproduce"]
@@ -52,6 +57,7 @@ def _options(p: argparse.ArgumentParser) -> None:
                    help="only write results.json and RESULTS.md from the runs there")
     p.add_argument("--dry-run", action="store_true",
                    help="say what each row would do (keep, run, skip) and write nothing")
+    add_ray_arguments(p)
 
 
 def add_reproduce_command(subparsers: Any) -> argparse.ArgumentParser:
@@ -135,7 +141,8 @@ def _imports(args: argparse.Namespace, rows: Sequence[Any], out: Path,
     return errors
 
 
-def _run(args: argparse.Namespace, rows: Sequence[Any], engine: str, out: Path) -> None:
+def _run(args: argparse.Namespace, rows: Sequence[Any], engine: str, out: Path,
+         cluster: Any = None) -> None:
     from mppi_gym.paper.execute import fabrics_available, run_row
     from mppi_gym.paper.runs import existing_run, resolve_settings, run_path
 
@@ -155,7 +162,18 @@ def _run(args: argparse.Namespace, rows: Sequence[Any], engine: str, out: Path) 
         print(f"{row.key} ({s.describe()}): {'would run' if args.dry_run else 'running'} "
               f"({why})", file=sys.stderr, flush=True)
         if not args.dry_run:
-            run_row(s, out, command, echo=lambda line: print(line, file=sys.stderr, flush=True))
+            run_row(s, out, command, echo=lambda line: print(line, file=sys.stderr, flush=True),
+                    cluster=cluster)
+
+
+def _join(options: Any, engine: str) -> Any:
+    """A connected cluster (GPU workers for a GPU engine); ``error: ...`` where it cannot."""
+    from mppi_gym.cluster.ray_backend import Cluster
+
+    try:
+        return Cluster(options, gpu=engine in ("warp", "mjx")).__enter__()
+    except ClusterError as err:
+        _fail(str(err))
 
 
 def write_tables(out: Path, refused: Sequence[dict[str, Any]] = (),
@@ -178,6 +196,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     if args.report and (args.imports or args.force):
         _fail("--report writes the tables only; it takes no --import or --force")
+    ray_options = cluster_options(args)  # a --ray-* option without --ray fails here
+    if ray_options is not None and (args.report or args.imports or args.dry_run):
+        _fail("--ray runs rows on Ray workers; --report, --import and --dry-run run none")
     if args.samples is not None and args.samples < 1:
         _fail(f"--samples must be >= 1, got {args.samples}")
     try:
@@ -195,14 +216,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     refusals = Refusals(out)
     errors: list[str] = []
     code = 0
+    cluster: Any = None
     try:
         if args.imports:
             errors = _imports(args, rows, out, refusals)
         elif runs:
-            _run(args, rows, engine, out)
+            if ray_options is not None:  # joined once: its workers serve row after row
+                cluster = _join(ray_options, engine)
+            _run(args, rows, engine, out, cluster)
     except KeyboardInterrupt:
         print("\ninterrupted: the finished runs are kept", file=sys.stderr)
         code = 130
+    except ClusterError as err:  # e.g. an episode that kept killing its workers
+        print(f"error: {err}", file=sys.stderr)
+        code = 2
+    finally:
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
     if args.dry_run:
         for line in errors:
             print(line, file=sys.stderr)
