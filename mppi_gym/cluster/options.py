@@ -45,7 +45,10 @@ class ClusterOptions:
     timeout_s: float = 30.0
 
     def __post_init__(self) -> None:
-        ray_address(self.address)  # raises ArgumentTypeError (a ValueError) naming it
+        try:
+            ray_address(self.address)
+        except argparse.ArgumentTypeError as err:
+            raise ValueError(f"address: {err}") from None
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
             raise ValueError(f"workers must be a positive integer, got {self.workers!r}")
         if not isinstance(self.cores, int) or self.cores < 1:
