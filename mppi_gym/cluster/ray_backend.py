@@ -75,7 +75,8 @@ class Workload(Protocol):
     comes back with the result, so it must pickle after the episode.
     """
 
-    key: str
+    @property
+    def key(self) -> str: ...
 
     def build(self, cores: int) -> tuple[Any, Sequence[Policy]]: ...
 
