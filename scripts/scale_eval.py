@@ -40,9 +40,10 @@ from mppi_gym.settings.arguments import positive_int
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "mppi_gym/PointNav-v0"
 # (name, extra eval arguments): the sequential run first, the reference of the others.
-RUNS: tuple[tuple[str, list[str]], ...] = (("sequential", []),
-        ("ray_1_worker", ["--ray", "--ray-workers", "1", "--ray-cores", "1"]),
-        ("ray_2_workers", ["--ray", "--ray-workers", "2", "--ray-cores", "1"]))
+RUNS: tuple[tuple[str, list[str]], ...] = (
+    ("sequential", []),
+    ("ray_1_worker", ["--ray", "--ray-workers", "1", "--ray-cores", "1"]),
+    ("ray_2_workers", ["--ray", "--ray-workers", "2", "--ray-cores", "1"]))
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
