@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import os
 import sys
+import uuid
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -168,7 +169,7 @@ def sweep_agents(cluster: Cluster, args: argparse.Namespace, agents: Sequence[An
     as the sequential loop gives them."""
     out_abs = out.resolve()
     workload = EvalWorkload(
-        key=f"eval:{os.getpid()}:{id(args)}", env_id=args.id,
+        key=f"eval:{uuid.uuid4().hex}", env_id=args.id,  # one command's build, no other's
         env_kwargs=({**args.env_kwargs, "render_mode": "rgb_array"} if args.video
                     else dict(args.env_kwargs)),
         seed=args.seed, planner_options=tuple(args.planner_option),
