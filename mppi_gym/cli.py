@@ -171,8 +171,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         with realtime_viewer(args, env, agent) as on_loop:  # --viewer: the page on its hooks
             return run_realtime(args, env, agent, on_loop=on_loop)
     config = agent.config
-    print(f"{args.id}: MPPI with engine {agent.engine_name}, K={config.num_samples}, "
-          f"T={config.horizon}, {args.episodes} episodes from seed {args.seed}", file=sys.stderr)
+    print(f"{args.id}: {type(agent).name} with engine {agent.engine_name}, "
+          f"K={config.num_samples}, T={config.horizon}, {args.episodes} episodes from seed "
+          f"{args.seed}", file=sys.stderr)
     episodes = _Episodes(args.episodes)
     try:
         if args.json:

@@ -10,7 +10,8 @@ group to the commands that plan (``run``, ``serve``, ``view``, ``eval``, ``compa
     --horizon T                T control steps per plan; the task's default where not given
     --seed N                   the planner's noise and the first episode's seed
     --engine-option KEY=VALUE  a field of the engine's settings over the task's
-    --planner NAME             the sampling planner (mppi, ps, cem, annealed, risk)
+    --planner NAME             the sampling planner (mppi, ps, cem, annealed, risk, or one
+                               defined outside the package: MODULE:CLASS, FILE.py:CLASS)
     --planner-setting K=V      a field of the planner's settings (PLANNER.K=V where a command
                                runs several planners: eval, compare)
     --planner-option KEY=VALUE a field of the task's PlannerSettings (its model copies)
@@ -29,10 +30,21 @@ from collections.abc import Sequence
 from typing import Any
 
 from mppi_gym.engines import ENGINE_CHOICES
-from mppi_gym.planners import PLANNERS
+from mppi_gym.planners import planner_class
 from mppi_gym.settings.arguments import non_negative_int
 
-__all__ = ["ALL", "Shared", "add_shared_arguments", "env_kwargs"]
+__all__ = ["ALL", "Shared", "add_shared_arguments", "env_kwargs", "planner_name"]
+
+
+def planner_name(text: str) -> str:
+    """An argparse type for ``--planner``: a registered planner's name or ``MODULE:CLASS`` /
+    ``FILE.py:CLASS`` of one defined outside the package, checked (imported) while the
+    arguments are read, so that a wrong one fails before the world is built."""
+    try:
+        planner_class(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,10 +102,12 @@ def add_shared_arguments(parser: argparse.ArgumentParser, shared: Shared = ALL) 
                                 "iterations=4 or device=cpu for warp, nthread=1 for mujoco "
                                 "(see mppi_gym.settings)")
     if shared.planner:
-        group.add_argument("--planner", default="mppi", choices=list(PLANNERS),
+        group.add_argument("--planner", default="mppi", type=planner_name, metavar="NAME",
                            help="the sampling planner: mppi (the paper's), ps (predictive "
                                 "sampling), cem (cross-entropy), annealed (DIAL-MPC-style), "
-                                "risk (risk-aware MPPI over the randomized variants)")
+                                "risk (risk-aware MPPI over the randomized variants), or one "
+                                "of your own: MODULE:CLASS or FILE.py:CLASS, a "
+                                "SamplingPlanner subclass")
     if shared.planner_settings == "plain":
         group.add_argument("--planner-setting", action="append", default=[],
                            metavar="KEY=VALUE",

@@ -69,3 +69,43 @@ def test_eval_compares_planners_on_the_same_episodes(tmp_path, capsys):
                         "--planner-setting", "elite_fraction=0.5", "--out",
                         str(tmp_path / "e2")]) == 2
     assert "must be PLANNER.KEY=VALUE" in capsys.readouterr().err
+
+
+PLANNERS_FILE = '''
+from mppi_gym.planners import MPPI
+class Mine(MPPI):
+    name = "mine"
+class Plain:
+    pass
+'''
+
+
+def test_run_and_eval_take_a_planner_from_a_file(tmp_path):
+    path = tmp_path / "mine.py"
+    path.write_text(PLANNERS_FILE)
+    assert run_report(tmp_path, "--planner", f"{path}:Mine")["planner"]["name"] == "mine"
+    out = tmp_path / "cmp"
+    assert main(["compare", ENV, "--agents", f"ps,{path}:Mine", "--episodes", "1", *SMALL,
+                 "--out", str(out)]) == 0
+    agents = json.loads((out / "episodes.json").read_text())["agents"]
+    assert [a["label"] for a in agents] == ["ps", "Mine"]
+    mine = agents[1]["settings"]["planner"]
+    assert mine["name"] == f"{path}:Mine" and mine["class_name"] == "mine"
+    assert mine["source"]["path"] == str(path.resolve()) and len(mine["source"]["sha256"]) == 64
+
+
+@pytest.mark.parametrize(("spec", "says"), [
+    ("no_such_planner_module:Planner", "no module named 'no_such_planner_module' on sys.path"),
+    ("{dir}/absent.py:Planner", "does not exist"),
+    ("{dir}/mine.py:Missing", "defines no 'Missing'"),
+    ("{dir}/mine.py:Plain", "Plain is not a SamplingPlanner subclass"),
+    ("mppi_gym.planners.base:SamplingPlanner", "defines no init_state and no update"),
+])
+def test_a_planner_reference_that_is_no_planner_is_refused(spec, says, tmp_path, capsys):
+    (tmp_path / "mine.py").write_text(PLANNERS_FILE)
+    spec = spec.format(dir=tmp_path)
+    for argv in (["run", ENV, *SMALL, "--planner", spec],
+                 ["eval", ENV, *SMALL, "--agent", spec, "--out", str(tmp_path / "e")]):
+        assert exit_status(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and repr(spec) in err and says in err, err

@@ -4,6 +4,7 @@
     mppi-gym eval mppi_gym/PointNav-v0 --agent sb3:ppo.zip --episodes 20 --video 2 --out runs/ppo
     mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,sb3:ppo.zip,random --out runs/cmp
     mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,ps,cem --out runs/planners
+    mppi-gym eval mppi_gym/PointNav-v0 --agent my_planners:BestFew --out runs/best_few
 
 Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
 episodes ``seed, seed + 1, ...`` of the same world, with a recorder
@@ -87,8 +88,9 @@ def _options(p: argparse.ArgumentParser) -> None:
 def add_eval_command(subparsers: Any) -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     """Add ``eval`` and ``compare`` to the CLI's subparsers; the CLI adds the shared options
     (engine, K, T, seed, ...: :mod:`mppi_gym.cli_args`) to both returned parsers."""
-    forms = ("a sampling planner (mppi, ps, cem, annealed, risk), random, sb3:PATH, "
-             "sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH")
+    forms = ("a sampling planner (mppi, ps, cem, annealed, risk, or one of your own: "
+             "MODULE:CLASS or FILE.py:CLASS), random, sb3:PATH, sb3:ALGO:PATH (PPO, A2C, SAC, "
+             "TD3) or brax:PATH")
     examples = "examples:\n" + __doc__.split("\n\n")[1]
     p = subparsers.add_parser(
         "eval", help="evaluate one agent: report, summary table, plots, videos",
@@ -212,12 +214,12 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     from mppi_gym.evaluate.video import check_rendering, prepare_offscreen_gl, release_renderer
     from mppi_gym.settings import replace_from_strings
 
-    if not any(s.kind in PLANNER_KINDS for s in args.agents) and (
+    if not any(s.planner is not None for s in args.agents) and (
             args.samples is not None or args.horizon is not None or args.engine_option
             or args.planner_setting or args.planner_option):
         raise SystemExit("error: --samples, --horizon, --engine-option, --planner-setting and "
                          "--planner-option set a sampling planner, and no agent is one "
-                         f"({', '.join(PLANNER_KINDS)})")
+                         f"({', '.join(PLANNER_KINDS)}, or MODULE:CLASS)")
     _check_extras(bool(args.video))
     if args.video:
         try:
@@ -233,7 +235,8 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
         raise SystemExit(f"error: --planner-option: {err}") from None
     options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
                            engine_options=tuple(args.engine_option),
-                           planner_settings=tuple(args.planner_setting), seed=args.seed)
+                           planner_settings=tuple(args.planner_setting), seed=args.seed,
+                           agents=tuple(args.agents))
     agents: list[Any] = []
     try:
         if args.video:

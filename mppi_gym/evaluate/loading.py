@@ -9,6 +9,10 @@
                          (``baselines.save_checkpoint``) is refused for another id
     brax:PATH            a Brax PPO policy written by ``mppi_gym.agents.brax_ppo.save_policy``
                          (refused for another id; its feature map rebuilt for the world's task)
+    MODULE:CLASS         a sampling planner defined outside the package: a SamplingPlanner
+    FILE.py:CLASS        subclass with its Settings, imported from a module on sys.path or
+                         loaded from a file (:mod:`mppi_gym.planners.external`); kind
+                         ``planner``, labelled by its class name
 
 :func:`parse_agent_spec` checks the text and that a checkpoint exists; :func:`load_agent`
 builds the agent for a world and checks that a checkpoint is a policy for its observation and
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -28,15 +33,16 @@ import gymnasium as gym
 import numpy as np
 
 from mppi_gym.agents.baselines import ALGORITHMS, METADATA_KEY, stats_path
-from mppi_gym.planners import PLANNERS
+from mppi_gym.planners import PLANNERS, import_planner, is_planner_reference
 
 __all__ = ["AGENT_KINDS", "AgentOptions", "AgentSpec", "LoadedAgent", "RandomPolicy",
            "load_agent", "parse_agent_spec", "parse_agent_specs", "sb3_algorithm"]
 
 PLANNER_KINDS = tuple(PLANNERS)  # mppi, ps, cem, annealed, risk: sampling planners
-AGENT_KINDS = (*PLANNER_KINDS, "random", "sb3", "brax")
-SPEC_FORMS = (f"a planner ({', '.join(PLANNER_KINDS)}), random, sb3:PATH, sb3:ALGO:PATH or "
-              "brax:PATH")
+EXTERNAL_PLANNER = "planner"  # the kind of a planner named as MODULE:CLASS or FILE.py:CLASS
+AGENT_KINDS = (*PLANNER_KINDS, "random", "sb3", "brax", EXTERNAL_PLANNER)
+SPEC_FORMS = (f"a planner ({', '.join(PLANNER_KINDS)}, or your own as MODULE:CLASS or "
+              "FILE.py:CLASS), random, sb3:PATH, sb3:ALGO:PATH or brax:PATH")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +55,8 @@ class AgentSpec:
         algo: the SB3 algorithm named in the spec, or None (read from the file).
         text: the spec as written.
         label: a short unique name for tables, plots and file names: the kind and the run
-            (the checkpoint's folder, beside its training report) or the file's stem.
+            (the checkpoint's folder, beside its training report) or the file's stem; an
+            external planner's class name.
     """
 
     kind: str
@@ -57,6 +64,21 @@ class AgentSpec:
     algo: str | None = None
     text: str = ""
     label: str = ""
+
+    @property
+    def planner(self) -> str | None:
+        """The planner to build (a registered name or ``MODULE:CLASS``), None for an agent
+        that is no sampling planner."""
+        if self.kind in PLANNER_KINDS:
+            return self.kind
+        return self.text if self.kind == EXTERNAL_PLANNER else None
+
+    def qualifiers(self) -> tuple[str, ...]:
+        """What ``--planner-setting QUALIFIER.KEY=VALUE`` may call this agent's planner: its
+        name; an external one by the spec as written or by its class name."""
+        if self.kind == EXTERNAL_PLANNER:
+            return (self.text, self.text.rpartition(":")[2])
+        return (self.kind,) if self.kind in PLANNER_KINDS else ()
 
 
 def _checkpoint(text: str, raw: str, suffix: str) -> Path:
@@ -77,7 +99,14 @@ def parse_agent_spec(text: str) -> AgentSpec:
     algorithm or a checkpoint that does not exist."""
     text = text.strip()
     kind, sep, rest = text.partition(":")
-    if kind not in AGENT_KINDS:
+    if kind not in AGENT_KINDS and is_planner_reference(text):
+        # Imported now, so that a wrong class fails while the arguments are read.
+        try:
+            import_planner(text)
+        except ValueError as err:
+            raise ValueError(f"agent {err}") from None
+        return AgentSpec(EXTERNAL_PLANNER, text=text, label=text.rpartition(":")[2])
+    if kind not in AGENT_KINDS or kind == EXTERNAL_PLANNER:
         raise ValueError(f"unknown agent kind {kind!r} in {text!r}; write it as {SPEC_FORMS}")
     if kind in (*PLANNER_KINDS, "random"):
         if sep:
@@ -131,8 +160,11 @@ class AgentOptions:
         num_samples, horizon: MPPI's K and T over the task's (None: the task's).
         engine_options: ``KEY=VALUE`` fields of the engine's settings over the task's.
         planner_settings: ``PLANNER.KEY=VALUE`` fields of a planner's settings, e.g.
-            ``cem.elite_fraction=0.2``.
+            ``cem.elite_fraction=0.2``; an external planner's PLANNER is its class name or
+            its spec, ``BestFew.count=3``.
         seed: the run's seed: MPPI's noise and the random agent's draws.
+        agents: every agent of the evaluation, so that a setting for another agent's
+            external planner is told from a misspelt one.
     """
 
     engine: str = "auto"
@@ -141,19 +173,25 @@ class AgentOptions:
     engine_options: tuple[str, ...] = ()
     planner_settings: tuple[str, ...] = ()
     seed: int = 0
+    agents: tuple[AgentSpec, ...] = ()
 
-    def settings_of(self, planner: str) -> tuple[str, ...]:
-        """The ``KEY=VALUE`` items of :attr:`planner_settings` that name ``planner``; a
-        ValueError for an item that names no planner or an unknown one."""
+    def settings_of(self, spec: AgentSpec) -> tuple[str, ...]:
+        """The ``KEY=VALUE`` items of :attr:`planner_settings` that name ``spec``'s planner;
+        a ValueError for an item that names no planner or an unknown one."""
+        own = spec.qualifiers()
+        known = {*PLANNERS, *own, *(q for a in self.agents for q in a.qualifiers())}
         mine = []
         for item in self.planner_settings:
-            name, dot, rest = item.partition(".")
-            if not dot or name not in PLANNERS:
+            # The longest qualifier that prefixes the item: a spec such as pkg.mod:Cls holds
+            # dots of its own, so the item cannot just be split at its first one.
+            names = [q for q in known if item.startswith(q + ".")]
+            if not names:
                 raise ValueError(f"planner setting {item!r} must be PLANNER.KEY=VALUE with "
-                                 f"PLANNER one of {', '.join(PLANNERS)}, e.g. "
+                                 f"PLANNER one of {', '.join(sorted(known))}, e.g. "
                                  "cem.elite_fraction=0.2")
-            if name == planner:
-                mine.append(rest)
+            name = max(names, key=len)
+            if name in own:
+                mine.append(item[len(name) + 1:])
         return tuple(mine)
 
 
@@ -305,15 +343,23 @@ def _load_planner(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> Loade
     if task is None:
         raise ValueError(f"agent {spec.kind!r} needs an mppi_gym world (with a task), got "
                          f"{env!r}")
-    agent = build_planner(task, planner=spec.kind,
-                          planner_settings=options.settings_of(spec.kind),
+    assert spec.planner is not None
+    agent = build_planner(task, planner=spec.planner,
+                          planner_settings=options.settings_of(spec),
                           engine=options.engine, engine_options=options.engine_options,
                           num_samples=options.num_samples, horizon=options.horizon,
                           seed=options.seed)
     rule: Any = agent.planner_settings
     engine_settings: Any = agent.engine.settings  # a frozen dataclass of that engine
+    planner: dict[str, Any] = {"name": spec.planner, "settings": dataclasses.asdict(rule)}
+    if spec.kind == EXTERNAL_PLANNER:  # which code planned: its class and its source file
+        cls = type(agent)
+        source = inspect.getsourcefile(cls)
+        planner.update({"class": cls.__qualname__, "class_name": cls.name, "source": (
+            {"path": str(Path(source).resolve()), "sha256": _sha256(Path(source))}
+            if source is not None else None)})
     return LoadedAgent(spec, agent, {
-        "planner": {"name": spec.kind, "settings": dataclasses.asdict(rule)},
+        "planner": planner,
         "engine": agent.engine_name, "engine_settings": dataclasses.asdict(engine_settings),
         "config": dataclasses.asdict(agent.config),
         "planner_randomization": dataclasses.asdict(agent.randomization)})
@@ -328,7 +374,7 @@ def load_agent(spec: AgentSpec, env: gym.Env, options: AgentOptions | None = Non
         ImportError: the extra an agent needs is not installed (``rl``, ``brax``, ``gpu``).
     """
     options = options or AgentOptions()
-    if spec.kind in PLANNER_KINDS:
+    if spec.planner is not None:
         return _load_planner(spec, env, options)
     if spec.kind == "random":
         return LoadedAgent(spec, RandomPolicy(env.action_space, options.seed),

@@ -8,6 +8,7 @@ from typing import Any
 from mppi_gym.planners.annealed import AnnealedMPPI, AnnealedSettings
 from mppi_gym.planners.base import PlanUpdate, SamplingPlanner
 from mppi_gym.planners.cem import CEM, CEMSettings
+from mppi_gym.planners.external import FORMS, import_planner, is_planner_reference
 from mppi_gym.planners.mppi import MPPI, MPPISettings
 from mppi_gym.planners.ps import PredictiveSampling, PSSettings
 from mppi_gym.planners.risk import RiskAwareMPPI, RiskSettings
@@ -19,15 +20,17 @@ PLANNERS: dict[str, type[SamplingPlanner]] = {
     "risk": RiskAwareMPPI}
 
 
-
 def planner_class(name: str) -> type[SamplingPlanner]:
-    """The planner a command line names (``mppi``, ``ps``, ``cem``, ``annealed``, ``risk``);
-    a ValueError listing them for any other name."""
-    try:
+    """The planner a command line names: a registered one (``mppi``, ``ps``, ``cem``,
+    ``annealed``, ``risk``) or one defined outside the package, ``MODULE:CLASS`` or
+    ``FILE.py:CLASS`` (:func:`~mppi_gym.planners.external.import_planner`); a ValueError
+    listing the forms for anything else."""
+    if name in PLANNERS:
         return PLANNERS[name]
-    except KeyError:
-        raise ValueError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}"
-                         ) from None
+    if is_planner_reference(name):
+        return import_planner(name)
+    raise ValueError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}, or "
+                     f"name your own as {FORMS}")
 
 
 def planner_settings_from_strings(name: str, items: Sequence[str]) -> Any:
@@ -43,4 +46,5 @@ def planner_settings_from_strings(name: str, items: Sequence[str]) -> Any:
 
 __all__ = ["CEM", "MPPI", "PLANNERS", "AnnealedMPPI", "AnnealedSettings", "CEMSettings",
            "MPPISettings", "PSSettings", "PlanUpdate", "PredictiveSampling", "RiskAwareMPPI",
-           "RiskSettings", "SamplingPlanner", "planner_class", "planner_settings_from_strings"]
+           "RiskSettings", "SamplingPlanner", "import_planner",
+           "is_planner_reference", "planner_class", "planner_settings_from_strings"]
