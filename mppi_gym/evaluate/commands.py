@@ -83,6 +83,9 @@ def _options(p: argparse.ArgumentParser) -> None:
                    help="MP4s of the first K episodes of each agent (offscreen GL)")
     p.add_argument("--json", action="store_true",
                    help="the summaries as JSON on stdout, no table and no progress bar")
+    p.add_argument("--no-plots", action="store_true",
+                   help="write the report (and videos) only, no PNG plots: for sweeps that "
+                        "keep only the numbers")
 
 
 def add_eval_command(subparsers: Any) -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
@@ -350,7 +353,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             agent.close()
         env.close()
         release_renderer(env)
-    files = [str(p.relative_to(out)) for p in plot_all(runs, out)]
+    files = [] if args.no_plots else [str(p.relative_to(out)) for p in plot_all(runs, out)]
     files += sorted(str(t.video.relative_to(out)) for r in runs for t in r.traces if t.video)
     _same_keys(report.doc["episodes"])
     report.update(complete=code == 0, files=files)

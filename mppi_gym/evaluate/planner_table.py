@@ -1,0 +1,310 @@
+"""Every sampling planner on every task: the sweep's cells, its runner and its RESULTS.md.
+
+One cell is one (planner, task) pair, run by ``mppi-gym eval`` itself (the one evaluation loop)
+on the CPU with the ``mujoco`` engine and the task's own K and T:
+
+    mppi-gym eval ID --agent PLANNER --engine mujoco --episodes 10 --seed 9000 \\
+        --env-kwarg ... --no-plots --json --out ROOT/runs/<cell>__<planner>
+
+Its report, ``ROOT/runs/<cell>__<planner>/episodes.json``, is the cell's JSON: episodes with
+success, time to success and act times, the planner's settings, K, T, machine and command.
+:func:`run_sweep` runs the cells whose report is missing, incomplete or was made by another
+command (so a stopped sweep resumes where it stopped), one process per cell; then
+:func:`write_results` writes ``ROOT/RESULTS.md`` from whatever reports are there:
+
+- planner x task: successes n/N, median time to success over the successes, act median;
+- risk-aware MPPI against MPPI on the tasks whose variants differ most from one another
+  (PandaPushObjects with object E, the T shape; OmniPushBox from start B; MobilePickPlace),
+  with the failure rate.
+
+Seeds 9000-9009: no run, tuning or paper row before this sweep used them (benchmarks/NOTES.md,
+``mppi_gym.paper.rows``), so no planner's defaults were chosen on them.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import json
+import shlex
+import statistics
+import subprocess
+import sys
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from mppi_gym.envs.registry import TASKS
+from mppi_gym.planners import PLANNERS
+
+__all__ = ["FIRST_SEED", "NUM_SEEDS", "Cell", "CellResult", "eval_argv", "is_done",
+           "load_results", "results_markdown", "run_dir", "run_sweep", "sweep_cells",
+           "write_results"]
+
+FIRST_SEED = 9000
+NUM_SEEDS = 10
+REPORT = "episodes.json"  # what mppi-gym eval writes into its --out folder
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """One task (an id and its options) and the planners that run on it.
+
+    Attributes:
+        key: the cell's name in folder names and tables (``PointNav``, ``OmniPushBox_B``).
+        env_id: the registered id.
+        env_kwargs: ``gym.make`` options (``--env-kwarg``), e.g. ``{"start": "B"}``.
+        planners: the planners of this cell.
+        risk: whether the cell is one of risk-aware MPPI against MPPI.
+    """
+
+    key: str
+    env_id: str
+    env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    planners: tuple[str, ...] = tuple(PLANNERS)
+    risk: bool = False
+
+
+def _short(env_id: str) -> str:
+    return env_id.split("/")[-1].rsplit("-v", 1)[0]
+
+
+# The variants of mppi_gym.paper.rows where the model variants disagree the most: object E (the
+# T shape, the paper's 66.7 %), start B (off the line, turned), and the pick and place.
+RISK_VARIANTS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
+    ("PandaPushObjects_E", "mppi_gym/PandaPushObjects-v0", {"object": "E"}),
+    ("OmniPushBox_B", "mppi_gym/OmniPushBox-v0", {"start": "B"}),
+    ("MobilePickPlace", "mppi_gym/MobilePickPlace-v0", {}),
+)
+
+
+def sweep_cells(planners: Sequence[str] = tuple(PLANNERS)) -> list[Cell]:
+    """Every registered task with its default options and every planner of ``planners``, then
+    the risk variants with MPPI and risk-aware MPPI (a variant that is a task's default cell,
+    MobilePickPlace, is that cell, marked ``risk``)."""
+    cells = []
+    risk_keys = {key for key, _, _ in RISK_VARIANTS}
+    for spec in TASKS:
+        key = _short(spec.id)
+        cells.append(Cell(key, spec.id, {}, tuple(planners), risk=key in risk_keys))
+    pair = tuple(p for p in ("mppi", "risk") if p in planners)
+    for key, env_id, kwargs in RISK_VARIANTS:
+        if key not in {c.key for c in cells} and pair:
+            cells.append(Cell(key, env_id, dict(kwargs), pair, risk=True))
+    return cells
+
+
+def run_dir(root: Path, cell: Cell, planner: str) -> Path:
+    """The folder of one cell's eval report."""
+    return root / "runs" / f"{cell.key}__{planner}"
+
+
+def eval_argv(cell: Cell, planner: str, out: Path, *, seed: int = FIRST_SEED,
+              episodes: int = NUM_SEEDS, extra: Sequence[str] = ()) -> list[str]:
+    """The ``mppi-gym eval`` arguments of one cell (``extra``: more options, e.g. a smaller K
+    for a smoke run; they are part of the command a finished run is matched by)."""
+    argv = ["eval", cell.env_id, "--agent", planner, "--engine", "mujoco", "--episodes",
+            str(episodes), "--seed", str(seed)]
+    for key, value in cell.env_kwargs.items():
+        argv += ["--env-kwarg", f"{key}={_literal(value)}"]
+    return [*argv, *extra, "--no-plots", "--json", "--out", str(out)]
+
+
+def _literal(value: Any) -> str:
+    """``value`` as ``--env-kwarg`` reads it back (a Python literal; a bare word is a
+    string): ``B`` for "B", ``'1'`` for "1", ``2`` for 2."""
+    if isinstance(value, str):
+        try:
+            ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            return value  # reads back as this string
+    return repr(value)
+
+
+def _without_out(argv: Sequence[str]) -> list[str]:
+    """``argv`` less ``--out DIR``: a run moved with its folder is still the same run."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--out":
+            skip = True
+        else:
+            out.append(arg)
+    return out
+
+
+def is_done(report: Path, argv: Sequence[str]) -> bool:
+    """Whether ``report`` holds a complete run of exactly ``argv`` (less ``--out``)."""
+    try:
+        doc = json.loads(report.read_text())
+    except (OSError, ValueError):
+        return False
+    command = shlex.split(str(doc.get("command", "")))[1:]  # less "mppi-gym"
+    return bool(doc.get("complete")) and _without_out(command) == _without_out(argv)
+
+
+def _subprocess_eval(argv: Sequence[str]) -> int:
+    """Run ``mppi-gym ARGV`` in a process of its own (a cell that crashes stops no other)."""
+    return subprocess.call([sys.executable, "-m", "mppi_gym.cli", *argv])
+
+
+def run_sweep(root: Path, cells: Iterable[Cell], *, seed: int = FIRST_SEED,
+              episodes: int = NUM_SEEDS, extra: Sequence[str] = (),
+              run: Callable[[Sequence[str]], int] = _subprocess_eval,
+              log: Callable[[str], None] = print) -> list[tuple[Cell, str, int]]:
+    """Run every cell and planner whose report is not a complete run of its command.
+
+    Returns (cell, planner, exit status) of the runs made; a failed one is logged and the
+    sweep goes on (its report says why it stopped, and the next sweep runs it again).
+    """
+    made = []
+    for cell in cells:
+        for planner in cell.planners:
+            out = run_dir(root, cell, planner)
+            argv = eval_argv(cell, planner, out, seed=seed, episodes=episodes, extra=extra)
+            if is_done(out / REPORT, argv):
+                log(f"done already: {cell.key} {planner}")
+                continue
+            log("mppi-gym " + shlex.join(argv))
+            code = run(argv)
+            if code != 0:
+                log(f"failed (exit status {code}): {cell.key} {planner}")
+            made.append((cell, planner, code))
+    return made
+
+
+# --------------------------------------------------------------------------- the table
+
+
+@dataclasses.dataclass(frozen=True)
+class CellResult:
+    """What RESULTS.md says of one cell's report.
+
+    Attributes:
+        key, planner: the cell and the planner (the report's agent spec).
+        env_id, env_kwargs: the world.
+        episodes, successes: how many ran and succeeded.
+        time_to_success: median time to success over the successes [s] (None: no success).
+        act_ms: median act time over every act of the run [ms].
+        seeds: the first and last seed.
+        samples, horizon: K and T the planner ran with.
+        machine: the report's machine (its CPU).
+        complete: whether the run finished.
+    """
+
+    key: str
+    planner: str
+    env_id: str
+    env_kwargs: Mapping[str, Any]
+    episodes: int
+    successes: int
+    time_to_success: float | None
+    act_ms: float | None
+    seeds: tuple[int, int]
+    samples: int | None
+    horizon: int | None
+    machine: str
+    complete: bool
+
+
+def _result(key: str, doc: Mapping[str, Any]) -> CellResult:
+    (agent,) = doc["agents"]
+    episodes = [e for e in doc["episodes"] if e.get("agent") == agent["label"]]
+    times = [e["time_to_success"] for e in episodes
+             if e.get("is_success") and e.get("time_to_success") is not None]
+    summary = agent.get("summary") or {}
+    act = (summary.get("act_ms") or {}).get("p50")
+    config = (agent.get("settings") or {}).get("config") or {}
+    seeds = [int(e["seed"]) for e in episodes] or [int(doc.get("seed", 0))]
+    machine = doc.get("machine") or {}
+    return CellResult(
+        key=key, planner=str(agent["spec"]), env_id=str(doc["env_id"]),
+        env_kwargs=dict(doc.get("env_kwargs") or {}), episodes=len(episodes),
+        successes=sum(bool(e.get("is_success")) for e in episodes),
+        time_to_success=statistics.median(times) if times else None,
+        act_ms=float(act) if act is not None else None, seeds=(min(seeds), max(seeds)),
+        samples=config.get("num_samples"), horizon=config.get("horizon"),
+        machine=f"{machine.get('cpu') or '?'}, {machine.get('cores') or '?'} cores",
+        complete=bool(doc.get("complete")))
+
+
+def load_results(root: Path) -> list[CellResult]:
+    """Every cell report under ``root/runs`` (``<cell>__<planner>/episodes.json``)."""
+    results = []
+    for report in sorted((root / "runs").glob(f"*__*/{REPORT}")):
+        key = report.parent.name.rsplit("__", 1)[0]
+        results.append(_result(key, json.loads(report.read_text())))
+    return results
+
+
+def _cell_text(r: CellResult | None) -> str:
+    if r is None:
+        return "not run"
+    tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
+    act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
+    return f"{r.successes}/{r.episodes}, {tts}, {act}" + ("" if r.complete else " (stopped)")
+
+
+def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None = None,
+                     command: str = "python scripts/planner_sweep.py") -> str:
+    """RESULTS.md: the planner x task table, then risk-aware MPPI against MPPI."""
+    cells = list(cells) if cells is not None else sweep_cells()
+    by = {(r.key, r.planner): r for r in results}
+    planners = list(dict.fromkeys(p for c in cells for p in c.planners))
+    main = [c for c in cells if c.planners == tuple(planners)]  # the risk variants apart
+    seeds = sorted({r.seeds for r in results})
+    lines = [
+        "# Every sampling planner on every task", "",
+        f"Written by `{command}` from the eval reports in `runs/` (one "
+        "`runs/<task>__<planner>/episodes.json` per cell, made by `mppi-gym eval ID --agent "
+        "PLANNER --engine mujoco --episodes 10 --seed 9000 --no-plots`, each report holding "
+        "its exact command); do not edit by hand. CPU, the `mujoco` engine, each task's own K "
+        "and T and planner settings; the sweep's seeds are 9000-9009, which no tuning used. A "
+        "cell: successes / episodes, the median time to success over the successes, the "
+        "median act time over all acts of the run (machine: "
+        f"{', '.join(sorted({r.machine for r in results})) or '-'}; seeds run: "
+        f"{', '.join(f'{a}-{b}' for a, b in seeds) or '-'}).", "",
+        "| task | " + " | ".join(planners) + " |",
+        "|---|" + "---|" * len(planners)]
+    for c in main:
+        row = [_cell_text(by.get((c.key, p))) for p in planners]
+        lines.append(f"| {c.key} | " + " | ".join(row) + " |")
+    lines += ["", "K and T per task (the task's own): " + ("; ".join(
+        f"{c.key} {_kt(by, c)}" for c in main if _kt(by, c)) or "-") + ".", "",
+        "## Risk-aware MPPI against MPPI", "",
+        "Where the randomized model variants disagree the most: PandaPushObjects with object "
+        "E (the T shape, a random goal of the three), OmniPushBox from start B, "
+        "MobilePickPlace. Risk-aware MPPI rolls each sequence out on all V variants (K = S x "
+        "V) and weighs its mean cost (`RiskSettings`' default).", "",
+        "| task | planner | successes | failure rate | median time to success | act median |",
+        "|---|---|---|---|---|---|"]
+    for c in cells:
+        if not c.risk:
+            continue
+        for p in ("mppi", "risk"):
+            r = by.get((c.key, p))
+            if r is None:
+                lines.append(f"| {c.key} | {p} | not run | | | |")
+                continue
+            fail = 1 - r.successes / r.episodes if r.episodes else float("nan")
+            tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
+            act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
+            lines.append(f"| {c.key} | {p} | {r.successes}/{r.episodes} | "
+                         f"{r.episodes - r.successes}/{r.episodes} ({100 * fail:.0f} %) | "
+                         f"{tts} | {act} |")
+    return "\n".join(lines) + "\n"
+
+
+def _kt(by: Mapping[tuple[str, str], CellResult], cell: Cell) -> str:
+    found = {(r.samples, r.horizon) for p in cell.planners
+             if (r := by.get((cell.key, p))) is not None and r.samples}
+    return ", ".join(f"K {k} T {t}" for k, t in sorted(found))
+
+
+def write_results(root: Path, cells: Sequence[Cell] | None = None,
+                  command: str = "python scripts/planner_sweep.py") -> Path:
+    """Write ``root/RESULTS.md`` from the reports under ``root/runs``; return its path."""
+    path = root / "RESULTS.md"
+    path.write_text(results_markdown(load_results(root), cells, command))
+    return path

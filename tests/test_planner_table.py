@@ -1,0 +1,76 @@
+"""The planner sweep (mppi_gym.evaluate.planner_table): its cells run through ``mppi-gym eval``,
+a finished cell is not run again, and RESULTS.md says what the cells' reports hold."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mppi_gym.cli import main
+from mppi_gym.envs import TASKS
+from mppi_gym.evaluate.planner_table import (
+    FIRST_SEED,
+    Cell,
+    eval_argv,
+    is_done,
+    load_results,
+    results_markdown,
+    run_dir,
+    run_sweep,
+    sweep_cells,
+    write_results,
+)
+from mppi_gym.planners import PLANNERS
+
+TINY = ["--samples", "16", "--horizon", "4", "--env-kwarg", "max_episode_steps=5"]
+
+
+def test_the_sweep_covers_every_task_and_planner_and_the_risk_variants():
+    cells = sweep_cells()
+    assert {c.env_id for c in cells if c.planners == tuple(PLANNERS)} == {t.id for t in TASKS}
+    risk = {c.key: c for c in cells if c.risk}
+    assert set(risk) == {"PandaPushObjects_E", "OmniPushBox_B", "MobilePickPlace"}
+    assert risk["PandaPushObjects_E"].planners == ("mppi", "risk")
+    argv = eval_argv(risk["OmniPushBox_B"], "risk", Path("out"))
+    assert argv[:10] == ["eval", "mppi_gym/OmniPushBox-v0", "--agent", "risk", "--engine",
+                         "mujoco", "--episodes", "10", "--seed", str(FIRST_SEED)]
+    assert "start=B" in argv and "--no-plots" in argv and "--samples" not in argv
+
+
+def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):
+    # One PointNav cell, MPPI against risk-aware MPPI, one short episode each at a small K.
+    cell = Cell("PointNav", "mppi_gym/PointNav-v0", {}, ("mppi", "risk"), risk=True)
+    ran: list[list[str]] = []
+
+    def run(argv):
+        ran.append(list(argv))
+        return main(list(argv))
+
+    made = run_sweep(tmp_path, [cell], episodes=1, extra=TINY, run=run, log=lambda _: None)
+    assert [(p, code) for _, p, code in made] == [("mppi", 0), ("risk", 0)]
+    assert run_sweep(tmp_path, [cell], episodes=1, extra=TINY, run=run,
+                     log=lambda _: None) == []  # both complete: nothing runs again
+    report = run_dir(tmp_path, cell, "mppi") / "episodes.json"
+    assert not is_done(report, eval_argv(cell, "mppi", report.parent, episodes=1))  # other K
+    assert len(ran) == 2
+
+    other = Cell("PandaReach", "mppi_gym/PandaReach-v0", {}, ("mppi", "risk"))
+    text = write_results(tmp_path, [cell, other], "the test").read_text()
+    cells, failures = [], []
+    for planner in ("mppi", "risk"):
+        doc = json.loads((run_dir(tmp_path, cell, planner) / "episodes.json").read_text())
+        (agent,) = doc["agents"]
+        (episode,) = doc["episodes"]
+        assert episode["seed"] == FIRST_SEED and agent["settings"]["config"]["num_samples"] == 16
+        won = int(episode["is_success"])
+        tts = f"{episode['time_to_success']:.2f} s" if won else "-"
+        act = f"{agent['summary']['act_ms']['p50']:.1f} ms"
+        cells.append(f"{won}/1, {tts}, {act}")
+        failures.append(f"| PointNav | {planner} | {won}/1 | {1 - won}/1 ({100 * (1 - won)} %) "
+                        f"| {tts} | {act} |")
+    lines = text.splitlines()
+    assert f"| PointNav | {cells[0]} | {cells[1]} |" in lines
+    assert "| PandaReach | not run | not run |" in lines
+    assert all(row in lines for row in failures)
+    assert "PointNav K 16 T 4" in text and "seeds run: 9000-9000" in text
+    assert text == results_markdown(load_results(tmp_path), [cell, other], "the test")
