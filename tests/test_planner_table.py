@@ -34,7 +34,9 @@ def test_the_sweep_covers_every_task_and_planner_and_the_risk_variants():
     argv = eval_argv(risk["OmniPushBox_B"], "risk", Path("out"))
     assert argv[:10] == ["eval", "mppi_gym/OmniPushBox-v0", "--agent", "risk", "--engine",
                          "mujoco", "--episodes", "10", "--seed", str(FIRST_SEED)]
-    assert "start=B" in argv and "--no-plots" in argv and "--samples" not in argv
+    # The task's K 300 is no multiple of its 8 variants: risk-aware MPPI gets 38 x 8.
+    assert "start=B" in argv and "--no-plots" in argv and argv[12:14] == ["--samples", "304"]
+    assert "--samples" not in eval_argv(risk["OmniPushBox_B"], "mppi", Path("out"))
 
 
 def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):

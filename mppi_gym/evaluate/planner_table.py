@@ -1,7 +1,8 @@
 """Every sampling planner on every task: the sweep's cells, its runner and its RESULTS.md.
 
 One cell is one (planner, task) pair, run by ``mppi-gym eval`` itself (the one evaluation loop)
-on the CPU with the ``mujoco`` engine and the task's own K and T:
+on the CPU with the ``mujoco`` engine and the task's own K and T (risk-aware MPPI, which needs
+K to be a multiple of the V model variants, the next multiple where it is not one):
 
     mppi-gym eval ID --agent PLANNER --engine mujoco --episodes 10 --seed 9000 \\
         --env-kwarg ... --no-plots --json --out ROOT/runs/<cell>__<planner>
@@ -107,7 +108,21 @@ def eval_argv(cell: Cell, planner: str, out: Path, *, seed: int = FIRST_SEED,
             str(episodes), "--seed", str(seed)]
     for key, value in cell.env_kwargs.items():
         argv += ["--env-kwarg", f"{key}={_literal(value)}"]
+    if planner == "risk":  # before extra: an explicit --samples there wins (the last one)
+        argv += _risk_samples(cell)
     return [*argv, *extra, "--no-plots", "--json", "--out", str(out)]
+
+
+def _risk_samples(cell: Cell) -> list[str]:
+    """``--samples K'`` where the task's K is no multiple of its V variants: risk-aware MPPI
+    rolls every sequence out on all V (K = S x V, S > 2) and refuses another K, so it gets
+    the next multiple, S = ceil(K / V) sequences (OmniPushBox: K 300, V 8 -> 304); nothing
+    where the task's K already is one."""
+    from mppi_gym.envs.registry import make_task
+
+    config = make_task(cell.env_id, **dict(cell.env_kwargs)).mppi
+    k, v = config.num_samples, config.num_variants
+    return [] if k % v == 0 else ["--samples", str(-(-k // v) * v)]
 
 
 def _literal(value: Any) -> str:
@@ -276,7 +291,8 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
         "Where the randomized model variants disagree the most: PandaPushObjects with object "
         "E (the T shape, a random goal of the three), OmniPushBox from start B, "
         "MobilePickPlace. Risk-aware MPPI rolls each sequence out on all V variants (K = S x "
-        "V) and weighs its mean cost (`RiskSettings`' default).", "",
+        "V; where the task's K is no multiple of V, the next one: OmniPushBox 304 for 300) and "
+        "weighs its mean cost (`RiskSettings`' default).", "",
         "| task | planner | successes | failure rate | median time to success | act median |",
         "|---|---|---|---|---|---|"]
     for c in cells:
