@@ -125,6 +125,33 @@ def test_a_second_invocation_keeps_the_row_and_a_stale_one_is_made_again(quick_o
                         str(out)])
 
 
+def test_a_run_of_another_mujoco_generation_is_made_again_and_its_row_says_which(
+        quick_out, tmp_path, monkeypatch):
+    """A run simulated by MuJoCo 3.x is not this install's physics: reproduce makes it again;
+    until then the tables keep it, its machine column naming the version."""
+    out = tmp_path / "copy"
+    shutil.copytree(quick_out, out)
+    path = out / "runs" / f"{QUICK_ROW}_mujoco.json"
+    old = json.loads(path.read_text())
+    old["machine"]["versions"]["mujoco"] = "3.17.0"
+    path.write_text(json.dumps(old))
+    s = paper_runs.resolve_settings(find_rows(QUICK_ROW)[0], "mujoco", quick=True)
+    assert paper_runs.check_record(old, s) == []
+    _, reasons = paper_runs.existing_run(out, s)
+    assert reasons and reasons[-1].startswith("made with mujoco 3.17.0, this is ")
+
+    line = lines_of(reproduce.write_tables(out, quick=True))[(QUICK_ROW, "mujoco")]
+    assert line["status"] == "run" and line["machine"].endswith("; mujoco 3.17.0")
+
+    def fail(*args, **kwargs):
+        raise AssertionError("run_episodes was called")
+
+    monkeypatch.setattr("mppi_gym.evaluation.run_episodes", fail)
+    with pytest.raises(AssertionError, match="run_episodes was called"):
+        cli_main(["reproduce", "--quick", "--only", QUICK_ROW, "--engine", "mujoco", "--out",
+                  str(out)])
+
+
 def test_the_tables_are_the_same_for_the_same_runs(quick_out, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(quick_out, out)

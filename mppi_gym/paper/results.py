@@ -60,7 +60,10 @@ def _machine(machine: Mapping[str, Any] | None) -> str:
         return "?"
     cpu = str(machine.get("cpu") or "?").replace("(R)", "").replace("  ", " ")
     text = f"{cpu}, {machine.get('cores')} cores"
-    return f"{machine['gpu']} ({text})" if machine.get("gpu") else text
+    text = f"{machine['gpu']} ({text})" if machine.get("gpu") else text
+    # Which MuJoCo simulated it: rows of two generations sit side by side while one is re-made.
+    version = (machine.get("versions") or {}).get("mujoco")
+    return f"{text}; mujoco {version}" if version else text
 
 
 def _line(row: PaperRow, engine: str, file: Path | None, samples: int | None,

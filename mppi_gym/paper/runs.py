@@ -31,7 +31,7 @@ from mppi_gym.reports.report import jsonable, write_json
 
 __all__ = ["QUICK", "ROOT", "ImportRefused", "RunSettings", "check_record", "display_path",
            "existing_run", "git_commit", "import_file", "load_json", "record_agent",
-           "resolve_settings", "run_path"]
+           "resolve_settings", "run_path", "simulator_changed"]
 
 ROOT = Path(__file__).resolve().parents[2]  # the checkout (for paths in reports)
 FABRICS_POLICY = "optimization fabrics"
@@ -217,9 +217,31 @@ def run_path(out: Path, s: RunSettings) -> Path:
     return out / "runs" / s.file_name
 
 
+# The package whose physics an engine's rollouts (and the world, for every row) run on.
+SIMULATOR = {"mujoco": "mujoco", "mjx": "mujoco-mjx", "warp": "mujoco-warp"}
+
+
+def simulator_changed(record: Mapping[str, Any], s: RunSettings) -> str | None:
+    """Why ``record`` was simulated by another MuJoCo generation than the one installed (its
+    engine's package at another major.minor version), or None. A fabrics row is not
+    compared: it runs in its own environment (scripts/fabrics_env.sh)."""
+    from mppi_gym.reports.provenance import package_versions
+
+    package = SIMULATOR.get(s.engine)
+    recorded = ((record.get("machine") or {}).get("versions") or {}).get(package)
+    if package is None or not recorded:
+        return None
+    installed = package_versions((package,))[package]
+    if installed is None or recorded.split(".")[:2] == installed.split(".")[:2]:
+        return None
+    return f"made with {package} {recorded}, this is {installed}"
+
+
 def existing_run(out: Path, s: RunSettings) -> tuple[dict[str, Any] | None, list[str]]:
     """The run of ``s`` already under ``out`` and why it cannot be reused: ``(doc, [])`` for
-    one to reuse, ``(doc or None, reasons)`` otherwise (``["no run"]`` when there is none)."""
+    one to reuse, ``(doc or None, reasons)`` otherwise (``["no run"]`` when there is none).
+    A run simulated by another MuJoCo generation (:func:`simulator_changed`) is made again:
+    its physics is not this one's."""
     path = run_path(out, s)
     if not path.exists():
         return None, ["no run"]
@@ -227,7 +249,8 @@ def existing_run(out: Path, s: RunSettings) -> tuple[dict[str, Any] | None, list
         doc = load_json(path)
     except ValueError as err:
         return None, [str(err)]
-    return doc, check_record(doc, s)
+    changed = simulator_changed(doc, s)
+    return doc, check_record(doc, s) + ([changed] if changed else [])
 
 
 def display_path(path: str | os.PathLike[str]) -> str:
@@ -345,8 +368,12 @@ def import_file(path: str | os.PathLike[str], out: Path, rows: Sequence[PaperRow
             continue
         for row, s in good:
             target = run_path(out, s)
-            old, reasons = existing_run(out, s)
-            if old is not None and not reasons and not force:
+            old, _ = existing_run(out, s)
+            # A valid run stays unless --force; one of another MuJoCo generation gives way
+            # to an import of this one's.
+            if old is not None and not force and not check_record(old, s) and (
+                    simulator_changed(old, s) is None
+                    or simulator_changed(record, s) is not None):
                 source = old.get("paper_row", {}).get("source", {})
                 problems.append(f"{where}: {display_path(target)} already holds a run of "
                                 f"{row.key} ({source.get('path') or source.get('kind')}); "
