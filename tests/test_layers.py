@@ -126,6 +126,25 @@ def test_the_layers_import_no_circle():
     assert cycles(layer_graph()) == []
 
 
+def module_graph() -> dict[str, set[str]]:
+    """Which modules of the package each module imports (at module level, inside functions
+    or for type checking). A package's ``__init__`` (its face, which re-exports) is left
+    out as a target: ``from mppi_gym.engines import State`` reads engines.base."""
+    modules = {".".join(p.relative_to(ROOT).with_suffix("").parts): p
+               for p in PACKAGE.rglob("*.py") if p.name != "__init__.py"}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        names = imports(path)
+        graph[name] = {target for target in modules if target != name and any(
+            n == target or n.startswith(target + ".") for n in names)}
+    return graph
+
+
+def test_no_module_import_circle():
+    """Not only the layers: no two modules of one room import each other, even lazily."""
+    assert cycles(module_graph()) == []
+
+
 def test_no_module_is_over_400_lines():
     long = {str(p.relative_to(ROOT)): n for p in PACKAGE.rglob("*.py")
             if (n := len(p.read_text().splitlines())) > 410}

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import re
 import shlex
 import sys
 from collections.abc import Sequence
@@ -38,11 +37,11 @@ from mppi_gym.cluster.options import add_ray_arguments, cluster_options
 from mppi_gym.cluster.ray_backend import ClusterError
 from mppi_gym.envs.registry import env_id_argument
 from mppi_gym.evaluate.plots import AgentRun, plot_all, time_to_success
+from mppi_gym.evaluate.records import episode_record, safe_label
 from mppi_gym.reports.report import check_output_path, mean_std
 from mppi_gym.settings.arguments import non_negative_int, positive_int
 
-__all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
-           "safe_label", "summary_table"]
+__all__ = ["add_eval_command", "output_dir", "progress_enabled", "summary_table"]
 
 REPORT = "episodes.json"
 EVAL_EXTRAS = {"matplotlib": "matplotlib", "tqdm": "tqdm"}
@@ -118,26 +117,6 @@ def add_eval_command(subparsers: Any) -> tuple[argparse.ArgumentParser, argparse
 
 
 # --------------------------------------------------------------------------- records, table
-
-
-def episode_record(label: str, result: Any, dt: float, video: Path | None,
-                   out: Path, effort: Sequence[float] = ()) -> dict[str, Any]:
-    """One episode of the report: ``EpisodeResult.summary()`` (seed, steps, is_success,
-    return, the last step's numeric info, act_ms_median) with the agent's label, act-time
-    percentiles over all its acts, its first act's time on its own (``first_act_ms``: the
-    first episode's holds the JIT compilation, which would otherwise pass for a p99), the
-    time to success, the mean control effort over the steps
-    (:func:`~mppi_gym.evaluate.trace.control_effort`; None without steps) and the video's
-    path (relative to ``out``) or None."""
-    times = 1e3 * np.asarray(result.act_times_s)
-    p50, p95, p99 = (np.percentile(times, [50, 95, 99]) if times.size else [np.nan] * 3)
-    tts = time_to_success(result, dt)
-    return {"agent": label, **result.summary(), "act_ms_p50": float(p50),
-            "act_ms_p95": float(p95), "act_ms_p99": float(p99),
-            "first_act_ms": float(times[0]) if times.size else None,
-            "time_to_success": None if np.isnan(tts) else tts,
-            "control_effort": float(np.mean(effort)) if len(effort) else None,
-            "video": str(video.relative_to(out)) if video is not None else None}
 
 
 def _same_keys(rows: list[dict[str, Any]]) -> None:
@@ -267,11 +246,6 @@ def _strict(x: Any) -> Any:
     if isinstance(x, float) and not np.isfinite(x):
         return None
     return x
-
-
-def safe_label(label: str) -> str:
-    """``label`` as a file name (a video's)."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", label)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:

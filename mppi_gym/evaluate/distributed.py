@@ -53,7 +53,7 @@ class VideoOpener:
     fps: float
 
     def __call__(self, seed: int) -> Any:
-        from mppi_gym.evaluate.commands import safe_label
+        from mppi_gym.evaluate.records import safe_label
         from mppi_gym.evaluate.video import Mp4Writer
 
         return Mp4Writer(Path(self.folder) / f"{safe_label(self.label)}_seed{seed}.mp4",
@@ -135,8 +135,8 @@ def run_on_cluster(cluster: Cluster, args: argparse.Namespace, agents: Sequence[
     the agents' ``entries[k]["summary"]`` and ``runs`` (AgentRun: results and traces)."""
     from tqdm import tqdm
 
-    from mppi_gym.evaluate.commands import episode_record
     from mppi_gym.evaluate.plots import AgentRun
+    from mppi_gym.evaluate.records import episode_record
     from mppi_gym.evaluation import summarize
 
     out: Path = args.out

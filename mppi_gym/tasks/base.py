@@ -38,6 +38,7 @@ from mppi_gym.engines.model_edits import apply_options
 from mppi_gym.randomization import Randomization, make_variants
 from mppi_gym.settings import MPPIConfig, PlannerSettings
 from mppi_gym.tasks.checks import check_cost_terms
+from mppi_gym.tasks.episode import Episode, ObsParts
 from mppi_gym.tasks.hooks import BaselineHooks
 
 __all__ = ["Episode", "EpisodeMetrics", "ObsParts", "PlannerModels", "Task", "asset_path"]
@@ -48,33 +49,12 @@ def asset_path(*parts: str) -> str:
     return str(resources.files("mppi_gym").joinpath("assets", *parts))
 
 
-@dataclasses.dataclass(frozen=True)
-class ObsParts:
-    """An observation split into its parts: qpos (nq,), qvel (nv,), goal, scene."""
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    goal: np.ndarray
-    scene: np.ndarray
-
-
 class PlannerModels(NamedTuple):
     """The planner's model copies of a task (:meth:`Task.planner_models`)."""
 
     model: mujoco.MjModel  # the nominal planner model (no randomization): sizes, control ranges
     variants: list[mujoco.MjModel]  # (V,) randomized copies; rollout k uses variant k mod V
     randomization: Randomization  # the ranges the variants were drawn from
-
-
-@dataclasses.dataclass(frozen=True)
-class Episode:
-    """How one episode of the world starts: qpos (nq,), qvel (nv,), goal (goal_dim,) and
-    scene (scene_dim,)."""
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    goal: np.ndarray
-    scene: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
 
 class EpisodeMetrics(abc.ABC):

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from mppi_gym.robots.urdf_paths import find_package
-from mppi_gym.tasks.base import ObsParts
+from mppi_gym.tasks.episode import ObsParts
 
 __all__ = ["FabricsProblem", "fabrics_goal", "panda_problem", "panda_urdf", "point_robot_problem"]
 

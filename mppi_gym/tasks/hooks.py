@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import mujoco
 
 if TYPE_CHECKING:
-    from mppi_gym.tasks.base import Episode
+    from mppi_gym.tasks.episode import Episode
     from mppi_gym.tasks.fabrics import FabricsProblem
     from mppi_gym.tasks.features import RLFeatures
     from mppi_gym.tasks.rewards import EpisodeReward, GoalTest
