@@ -99,11 +99,16 @@ class Engine(abc.ABC):
 
     Args:
         variants: V >= 1 compiled models with the same size signature; rollout k uses k mod V.
-        num_samples: K >= 1 rollouts per call.
+        num_samples: K >= 1 rollouts per call (all groups together).
         horizon: T >= 1 control steps per rollout.
         substeps: physics steps per control step (the control is held for all of them).
         settings: the engine's own settings (:attr:`Settings`, from :mod:`mppi_gym.settings`);
             None: their defaults.
+        groups: G >= 1 row groups (independent episodes planned in one call): rows
+            g Kg .. (g + 1) Kg - 1 (Kg = K / G, K a multiple of G) form group g, which rolls
+            out of its own start state (``rollout`` takes states (G, nq) and (G, nv)) on its own
+            copies of the V variants (:meth:`set_group_fields`); row g Kg + k uses group g's
+            variant k mod V. Only engines with :attr:`supports_groups` take G > 1.
     """
 
     name: ClassVar[str]
@@ -111,6 +116,9 @@ class Engine(abc.ABC):
     Settings: ClassVar[type]
     # Whether variants may differ in mesh geometry (MuJoCo Warp shares meshes between worlds).
     varies_meshes: ClassVar[bool] = True
+    # Whether the engine rolls out several row groups (episodes) of their own states and model
+    # copies in one call (``groups`` > 1).
+    supports_groups: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -119,6 +127,8 @@ class Engine(abc.ABC):
         horizon: int,
         substeps: int = 1,
         settings: Any = None,
+        *,
+        groups: int = 1,
     ) -> None:
         if settings is None:
             settings = self.Settings()
@@ -134,6 +144,15 @@ class Engine(abc.ABC):
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if isinstance(groups, bool) or not isinstance(groups, int | np.integer) or groups < 1:
+            raise ValueError(f"groups must be an int >= 1, got {groups!r}")
+        if groups > 1 and not self.supports_groups:
+            raise ValueError(f"the {self.name!r} engine rolls out one group (one episode) per "
+                             f"call, got groups={groups}; use the 'mujoco' engine to plan "
+                             "several episodes in one call")
+        if num_samples % groups:
+            raise ValueError(f"num_samples={num_samples} is not a multiple of groups={groups}: "
+                             "every group has the same number of rows")
         first = variants[0]
         for i, m in enumerate(variants):
             sig = (m.nq, m.nv, m.nu, m.na, m.nsensordata, m.ngeom, m.nbody)
@@ -145,6 +164,8 @@ class Engine(abc.ABC):
         self.num_samples = int(num_samples)
         self.horizon = int(horizon)
         self.substeps = int(substeps)
+        self.groups = int(groups)
+        self.group_size = self.num_samples // self.groups  # Kg, the rows of one group
         self.layout = SensorLayout.from_model(first)
 
     def memory_estimate(self) -> int:
@@ -180,11 +201,17 @@ class Engine(abc.ABC):
         return float(self.model.opt.timestep) * self.substeps
 
     def check_inputs(self, state: State, controls: Array) -> None:
+        """Refuse a state that is neither one (qpos (nq,), qvel (nv,)) nor one per group
+        ((G, nq), (G, nv)), or controls that are not (K, T, nu)."""
         m = self.model
-        if np.shape(state.qpos) != (m.nq,) or np.shape(state.qvel) != (m.nv,):
+        shapes = (np.shape(state.qpos), np.shape(state.qvel))
+        if shapes != ((m.nq,), (m.nv,)) and shapes != ((self.groups, m.nq),
+                                                         (self.groups, m.nv)):
+            per_group = (f" or, one per group, ({self.groups}, {m.nq}) and ({self.groups}, "
+                         f"{m.nv})" if self.groups > 1 else "")
             raise ValueError(
-                f"state must have qpos ({m.nq},) and qvel ({m.nv},), got "
-                f"{np.shape(state.qpos)} and {np.shape(state.qvel)}"
+                f"state must have qpos ({m.nq},) and qvel ({m.nv},){per_group}, got "
+                f"{shapes[0]} and {shapes[1]}"
             )
         expected = (self.num_samples, self.horizon, m.nu)
         if tuple(np.shape(controls)) != expected:
@@ -201,7 +228,19 @@ class Engine(abc.ABC):
 
     @abc.abstractmethod
     def set_fields(self, edits: FieldEdits) -> None:
-        """Apply the same model-field edits to every variant (see :data:`FieldEdits`)."""
+        """Apply the same model-field edits to every variant (see :data:`FieldEdits`), in
+        every group."""
+
+    def set_group_fields(self, group: int, edits: FieldEdits) -> None:
+        """Apply model-field edits to group ``group``'s copies of the variants only (a scene
+        that differs between the episodes planned together). With one group: :meth:`set_fields`.
+        """
+        if isinstance(group, bool) or not isinstance(group, int | np.integer) or not (
+                0 <= group < self.groups):
+            raise ValueError(f"group must be an int in 0..{self.groups - 1}, got {group!r}")
+        if self.groups > 1:  # an engine with supports_groups overrides this method
+            raise NotImplementedError(f"the {self.name!r} engine cannot edit one group")
+        self.set_fields(edits)
 
     def close(self) -> None:  # noqa: B027 - optional hook, most engines hold nothing to free
         """Release threads or device memory; the engine is unusable afterwards."""

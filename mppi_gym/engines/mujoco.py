@@ -87,6 +87,13 @@ class MujocoEngine(Engine):
     Settings: :class:`~mppi_gym.settings.MujocoSettings` (``nthread``: worker threads, default
     one per CPU core).
 
+    With ``groups`` G > 1 (several episodes in one call) the G x Kg rollouts go to the thread
+    pool as one batch: group 0 rolls out on the variants passed in (edited in place, as with
+    one group), groups 1..G-1 on copies of their own (G x V MjModels in all), row g Kg + k on
+    group g's variant k mod V, each row from its group's start state. A time budget
+    (``budget_ms``) leaves out a tail of the rows, whole groups at the end, so it takes one
+    group only.
+
     Attributes:
         last_warnings: MuJoCo C's warnings during the last rollout, one per rollout and kind
             (e.g. K times "Nan, Inf or huge value in QVEL ..." from one bad state).
@@ -95,6 +102,7 @@ class MujocoEngine(Engine):
     name = "mujoco"
     Settings = MujocoSettings
     settings: MujocoSettings
+    supports_groups = True
     last_warnings: tuple[str, ...] = ()
 
     def __init__(
@@ -104,12 +112,22 @@ class MujocoEngine(Engine):
         horizon: int,
         substeps: int = 1,
         settings: MujocoSettings | None = None,
+        *,
+        groups: int = 1,
     ) -> None:
-        super().__init__(variants, num_samples, horizon, substeps, settings)
+        super().__init__(variants, num_samples, horizon, substeps, settings, groups=groups)
+        if self.groups > 1 and self.settings.budget_ms is not None:
+            raise ValueError(f"a rollout budget (budget_ms={self.settings.budget_ms}) leaves out "
+                             f"the last rows, whole episodes of the groups={self.groups}; plan "
+                             "one episode per call (groups=1) with a budget")
         self.nthread = self.settings.nthread or os.cpu_count() or 1
         self.check_memory()
         k = self.num_samples
-        self._models = [self.variants[i % len(self.variants)] for i in range(k)]
+        v, kg = len(self.variants), self.group_size
+        # Each group's V variants: group 0 the caller's, the others copies of their own.
+        self._group_models = [self.variants] + [
+            [m.__copy__() for m in self.variants] for _ in range(1, self.groups)]
+        self._models = [self._group_models[i // kg][(i % kg) % v] for i in range(k)]
         self._datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]
         self._scratch = mujoco.MjData(self.model)
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -162,10 +180,21 @@ class MujocoEngine(Engine):
         mujoco.mj_getState(self.model, d, out, self._spec)
         return out
 
+    def initial_states(self, state: State) -> np.ndarray:
+        """(1, nstate) for one state, or (K, nstate), each row its group's, for one state per
+        group (qpos (G, nq), qvel (G, nv))."""
+        if np.ndim(state.qpos) == 1:
+            return self.initial_state(state)[None]
+        per_group = np.stack([self.initial_state(State(q, v))
+                              for q, v in zip(state.qpos, state.qvel, strict=True)])
+        return np.repeat(per_group, self.group_size, axis=0)
+
     @_counting_warnings
     def rollout(self, state: State, controls: np.ndarray) -> Trajectory:
+        """Roll ``controls`` (K, T, nu) out of ``state``: one (qpos (nq,), qvel (nv,)) for all
+        rows, or one per group (qpos (G, nq), qvel (G, nv)); see :class:`Trajectory`."""
         self.check_inputs(state, controls)
-        x0 = self.initial_state(state)[None]
+        x0 = self.initial_states(state)
         u = np.asarray(controls, dtype=np.float64)
         if self.substeps > 1:
             u = np.repeat(u, self.substeps, axis=1)
@@ -257,7 +286,15 @@ class MujocoEngine(Engine):
         return rolled
 
     def set_fields(self, edits: FieldEdits) -> None:
-        for m in self.variants:
+        for models in self._group_models:
+            for m in models:
+                apply_edits(m, edits)
+
+    def set_group_fields(self, group: int, edits: FieldEdits) -> None:
+        if isinstance(group, bool) or not isinstance(group, int | np.integer) or not (
+                0 <= group < self.groups):
+            raise ValueError(f"group must be an int in 0..{self.groups - 1}, got {group!r}")
+        for m in self._group_models[group]:
             apply_edits(m, edits)
 
     def close(self) -> None:
