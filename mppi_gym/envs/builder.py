@@ -38,8 +38,8 @@ def build_planner(task: Task, *, planner: str = "mppi", planner_settings: Sequen
                   engine_options: Sequence[str] = (), config: Any = None,
                   num_samples: int | None = None, horizon: int | None = None,
                   seed: int | None = None,
-                  tune_engine_settings: Callable[[Task, str, Any], Any] | None = None
-                  ) -> SamplingPlanner:
+                  tune_engine_settings: Callable[[Task, str, Any], Any] | None = None,
+                  episodes: int = 1) -> SamplingPlanner:
     """The sampling planner ``planner`` over ``task``.
 
     Args:
@@ -54,6 +54,8 @@ def build_planner(task: Task, *, planner: str = "mppi", planner_settings: Sequen
             ``num_samples`` (K), ``horizon`` (T) and ``seed`` over it where given.
         tune_engine_settings: ``f(task, engine, settings) -> settings``, applied last (e.g.
             the real-time loop's rollout budget, which follows the task's control rate).
+        episodes: E episodes planned together in one engine call (``act_batch``; engines
+            that support it: mujoco); 1: one episode, ``act``.
 
     Raises:
         ValueError, TypeError: a bad option (unknown field, bad value, unknown planner).
@@ -80,7 +82,8 @@ def build_planner(task: Task, *, planner: str = "mppi", planner_settings: Sequen
             settings = tune_engine_settings(task, name, settings)
     rule = planner_settings_from_strings(planner, list(planner_settings))
     cls = MPPIAgent if planner == "mppi" else planner_class(planner)
-    return cls(task, mppi, engine=name, settings=settings, planner_settings=rule)
+    return cls(task, mppi, engine=name, settings=settings, planner_settings=rule,
+               episodes=episodes)
 
 
 def make_world(env_id: str, *, env_kwargs: Mapping[str, Any] | None = None,

@@ -140,7 +140,7 @@ def make_task(env_id: str, **kwargs: Any) -> Task:
 
 
 def make_agent(env: gym.Env | str, *, engine: str = "auto", settings: Any = None,
-               **config: Any) -> MPPIAgent:
+               episodes: int = 1, **config: Any) -> MPPIAgent:
     """An MPPI agent for a world or a registered id, the task's defaults with overrides.
 
     Args:
@@ -149,6 +149,8 @@ def make_agent(env: gym.Env | str, *, engine: str = "auto", settings: Any = None
         engine: ``auto`` (warp on a CUDA GPU, else mujoco), ``mujoco``, ``mjx`` or ``warp``.
         settings: that engine's settings (e.g. ``WarpSettings(iterations=4)``); None: the
             task's own for that engine.
+        episodes: E episodes (worlds) planned together in one engine call: ``act_batch`` or
+            ``predict`` with E observations (engine ``mujoco``); 1: ``act`` on one.
         **config: :class:`~mppi_gym.settings.MPPIConfig` fields over the task's, e.g.
             ``num_samples=1024``.
     """
@@ -164,6 +166,7 @@ def make_agent(env: gym.Env | str, *, engine: str = "auto", settings: Any = None
             raise TypeError(f"{env!r} is not an mppi_gym world (it has no task); pass a "
                             "registered id or an env made with gym.make('mppi_gym/...')")
     mppi = dataclasses.replace(task.mppi, **config) if config else task.mppi
-    agent = build_planner(task, engine=engine, engine_settings=settings, config=mppi)
+    agent = build_planner(task, engine=engine, engine_settings=settings, config=mppi,
+                          episodes=episodes)
     assert isinstance(agent, MPPIAgent)
     return agent

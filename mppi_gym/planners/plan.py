@@ -1,17 +1,19 @@
-"""What one plan of a sampling planner leaves behind: its diagnostics, and the warm start one
-batch slot carries to its next plan."""
+"""What one plan of a sampling planner leaves behind: its diagnostics (one episode's, or those
+of several episodes planned in one call), and the warm start one batch slot carries to its next
+plan."""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, overload
 
 import jax
 import numpy as np
 
 from mppi_gym.engines import Trajectory
 
-__all__ = ["PlanDiagnostics", "WarmStart"]
+__all__ = ["BatchDiagnostics", "PlanDiagnostics", "WarmStart"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,3 +71,58 @@ class WarmStart:
 
     controls: jax.Array  # (K, T, nu) V for the next call
     state: Any  # the update rule's state for the next call (MPPI: beta, a () array)
+
+
+class BatchDiagnostics(Sequence[PlanDiagnostics]):
+    """The diagnostics of E episodes planned in one call: ``batch[e]`` is episode e's
+    :class:`PlanDiagnostics`, built when asked for (the per-episode slices of the device arrays
+    cost a dispatch each, so a loop that reads none of them pays nothing).
+
+    Args:
+        host: (E, nu + 7 + T nu) what the update sent to the host: each episode's action, its
+            scalars (beta, eta, min cost, ESS, numbers of finite, diverged and rolled-out
+            samples) and its plan.
+        plans: (E, T, nu) the plans as returned (the brake action repeated for an episode
+            without a finite rollout).
+        plan_time_s: wall-clock seconds of the whole call (all episodes).
+        num_warnings: MuJoCo C's warnings in the call's rollouts (all episodes together).
+        out: the update's outputs, "costs" and "weights" (E, K).
+        controls: (E, K, T, nu) the sampled controls.
+        rollouts: the engine's (E K, T, ...) trajectories, episode e's rows e K .. e K + K - 1.
+        nu: controls per step.
+    """
+
+    def __init__(self, *, host: np.ndarray, plans: np.ndarray, plan_time_s: float,
+                 num_warnings: int, out: dict[str, Any], controls: Any, rollouts: Trajectory,
+                 nu: int) -> None:
+        self._host, self._plans, self._out = host, plans, out
+        self._controls, self._rollouts, self._nu = controls, rollouts, nu
+        self.plan_time_s, self.num_warnings = plan_time_s, num_warnings
+
+    def __len__(self) -> int:
+        return len(self._host)
+
+    @overload
+    def __getitem__(self, index: int) -> PlanDiagnostics: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> Sequence[PlanDiagnostics]: ...
+
+    def __getitem__(self, index: int | slice) -> PlanDiagnostics | Sequence[PlanDiagnostics]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(len(self))[index]]
+        e = range(len(self))[index]  # IndexError for an episode out of range
+        k = self._rollouts.qpos.shape[0] // len(self)
+        rows = slice(e * k, (e + 1) * k)
+        rollouts = dataclasses.replace(
+            self._rollouts, qpos=self._rollouts.qpos[rows], qvel=self._rollouts.qvel[rows],
+            sensordata=self._rollouts.sensordata[rows],
+            diverged=None if self._rollouts.diverged is None else self._rollouts.diverged[rows],
+            rolled=None if self._rollouts.rolled is None else self._rollouts.rolled[rows])
+        beta, eta, min_cost, ess, finite, diverged, rolled = self._host[e, self._nu:self._nu + 7]
+        return PlanDiagnostics(
+            eta=float(eta), beta=float(beta), min_cost=float(min_cost), ess=float(ess),
+            plan_time_s=self.plan_time_s, num_finite=int(finite), num_diverged=int(diverged),
+            num_rolled=int(rolled), num_warnings=self.num_warnings,
+            costs=self._out["costs"][e], weights=self._out["weights"][e],
+            controls=self._controls[e], rollouts=rollouts, plan=self._plans[e])
