@@ -1,6 +1,9 @@
 """The one evaluation loop: any policy with ``act(obs)`` on any registered id, seeded episodes.
 
 MPPI and RL baselines go through the same loop, so their numbers compare on the same ids.
+:func:`run_episodes_batched` is the same loop for a sampling planner that plans E episodes in
+one call (``episodes=E``): E worlds stepped in lockstep, each episode's result the same as
+:func:`run_episode`'s for its seed.
 """
 
 from __future__ import annotations
@@ -19,6 +22,16 @@ class Policy(Protocol):
     def act(self, obs: np.ndarray) -> np.ndarray: ...
 
     def reset(self, seed: int | None = None) -> None: ...
+
+
+class BatchPolicy(Protocol):
+    """A policy that plans E episodes at once (a sampling planner built with ``episodes=E``)."""
+
+    episodes: int
+
+    def act_batch(self, obs: np.ndarray, episode_start: Any = None) -> np.ndarray: ...
+
+    def reset(self, seed: int | None = None, *, episode: int | None = None) -> None: ...
 
 
 class StepRecorder(Protocol):
@@ -130,6 +143,158 @@ def run_episodes(
         if owned:
             env.close()
     return results
+
+
+class _EpisodeView:
+    """What a recorder of one world sees as the policy: episode ``index``'s diagnostics as
+    ``last`` (the planner's ``last_batch[index]``)."""
+
+    def __init__(self, policy: Any, index: int) -> None:
+        self._policy, self._index = policy, index
+
+    @property
+    def last(self) -> Any:
+        batch = getattr(self._policy, "last_batch", None)
+        return None if batch is None else batch[self._index]
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        raise RuntimeError("a recorder of run_episodes_batched reads the policy's diagnostics; "
+                           "the episodes are planned by the loop, all together")
+
+    def reset(self, seed: int | None = None) -> None:
+        raise RuntimeError("a recorder of run_episodes_batched cannot reset the policy")
+
+
+def run_episodes_batched(
+    env: str | Callable[[], gym.Env],
+    policy: BatchPolicy,
+    seeds: Sequence[int],
+    env_kwargs: dict[str, Any] | None = None,
+    progress: Callable[[int, EpisodeResult], None] | None = None,
+    recorders: Sequence[StepRecorder] | None = None,
+) -> list[EpisodeResult]:
+    """Episodes of ``seeds`` on E = ``policy.episodes`` worlds stepped in lockstep, all E
+    planned in one ``policy.act_batch`` call per step.
+
+    Each world runs its episodes one after the other, as :func:`run_episode` does: reset with
+    the seed, ``policy.reset(episode=e)``, act and step until terminated or truncated. A world
+    whose episode ends takes the next seed not yet started; once none is left it idles (its
+    row planned from its last reset's observation, the action dropped) until every episode
+    has ended. With a deterministic world and planner every episode's result equals
+    :func:`run_episode`'s for its seed, wherever and whenever it ran, except ``act_times_s``:
+    each step records the time of the whole batched call (E episodes planned in it).
+
+    Args:
+        env: a registered id (made E times with ``env_kwargs``) or a function that makes one
+            world; the E worlds are closed at the end.
+        policy: a planner with ``episodes`` E >= 1 (``act_batch``, ``reset(episode=e)``).
+        seeds: the episodes' seeds (at least one); the results come in this order.
+        progress: ``progress(i, result)`` for ``seeds[i]``'s episode, called in seed order
+            (an episode that ends before an earlier seed's waits for it).
+        recorders: one :class:`StepRecorder` per world (E), or None; world e's sees its own
+            episodes, with the policy's ``last`` being its episode's diagnostics.
+
+    Returns:
+        one :class:`EpisodeResult` per seed, in the order of ``seeds``.
+    """
+    count = getattr(policy, "episodes", None)
+    if not isinstance(count, int) or not hasattr(policy, "act_batch"):
+        raise TypeError(f"run_episodes_batched needs a policy that plans several episodes in "
+                        f"one call (a sampling planner with episodes=E), got {policy!r}")
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds is empty: run_episodes_batched needs at least one seed")
+    if recorders is not None and len(recorders) != count:
+        raise ValueError(f"recorders has {len(recorders)} entries, expected one per world "
+                         f"(the policy's episodes={count})")
+    if isinstance(env, str):
+        env_id, kwargs = env, dict(env_kwargs or {})
+
+        def make() -> gym.Env:
+            return gym.make(env_id, **kwargs)
+    elif env_kwargs:
+        raise ValueError("env_kwargs apply to an env id, not to a function that makes worlds")
+    else:
+        make = env
+    worlds: list[gym.Env] = []
+    try:
+        for _ in range(count):
+            worlds.append(make())
+        return _lockstep(worlds, policy, seeds, progress, recorders)
+    finally:
+        for world in worlds:
+            world.close()
+
+
+@dataclasses.dataclass
+class _Running:
+    """One world's episode in progress."""
+
+    index: int  # into seeds
+    seed: int
+    first_obs: np.ndarray
+    total: float = 0.0
+    steps: int = 0
+    times: list[float] = dataclasses.field(default_factory=list)
+
+
+def _lockstep(worlds: Sequence[gym.Env], policy: BatchPolicy, seeds: list[int],
+              progress: Callable[[int, EpisodeResult], None] | None,
+              recorders: Sequence[StepRecorder] | None) -> list[EpisodeResult]:
+    queue = list(enumerate(seeds))
+    running: list[_Running | None] = [None] * len(worlds)
+    obs: list[np.ndarray] = [np.empty(0)] * len(worlds)
+    results: dict[int, EpisodeResult] = {}
+    reported = 0
+
+    def start(e: int) -> None:
+        index, seed = queue.pop(0)
+        first, info = worlds[e].reset(seed=seed)
+        policy.reset(episode=e)
+        if recorders is not None:
+            recorders[e].on_reset(worlds[e], first, info, seed)
+        running[e] = _Running(index, seed, np.asarray(first).copy())
+        obs[e] = first
+
+    for e in range(len(worlds)):
+        if queue:
+            start(e)
+        else:  # more worlds than seeds: this one idles from the start, on world 0's first
+            first = running[0]
+            assert first is not None  # seeds is not empty: world 0 has started
+            obs[e] = first.first_obs
+    while any(r is not None for r in running):
+        began = time.perf_counter()
+        actions = policy.act_batch(np.stack(obs))
+        elapsed = time.perf_counter() - began
+        for e, episode in enumerate(running):
+            if episode is None:
+                continue
+            episode.times.append(elapsed)
+            new, reward, terminated, truncated, info = worlds[e].step(actions[e])
+            episode.total += float(reward)
+            episode.steps += 1
+            obs[e] = new
+            if recorders is not None:
+                recorders[e].on_step(worlds[e], _EpisodeView(policy, e), actions[e], new,
+                                     float(reward), info)
+            if not (terminated or truncated):
+                continue
+            result = EpisodeResult(episode.seed, episode.steps,
+                                   bool(info.get("is_success", False)), episode.total,
+                                   _numeric(info), episode.times)
+            if recorders is not None:
+                recorders[e].on_end(result)
+            results[episode.index] = result
+            if queue:
+                start(e)
+            else:  # idle: planned from a finite observation, its actions dropped
+                running[e] = None
+                obs[e] = episode.first_obs
+        while progress is not None and reported in results:
+            progress(reported, results[reported])
+            reported += 1
+    return [results[i] for i in range(len(seeds))]
 
 
 def summarize(results: Sequence[EpisodeResult], skip_first_act: bool = True) -> dict[str, Any]:

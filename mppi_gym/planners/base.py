@@ -432,10 +432,12 @@ class SamplingPlanner:
 
         E copies of the one-episode update side by side, not ``jax.vmap``: vmap turns
         reductions such as MPPI's weighted sum into batched ones that XLA rounds otherwise
-        (1e-7 in the actions on CPU, which an episode amplifies), while each copy compiles to
-        the ops a lone planner runs, so every episode's actions equal a separate run's bit for
-        bit. Still one jitted call and one device round trip for all E; compiling it takes
-        about E times as long as the one-episode update (once per planner)."""
+        (1e-7 in the actions on CPU, which an episode amplifies), while each copy is the
+        graph a lone planner compiles: the tests find every episode's actions and plans equal
+        to a separate run's bit for bit (a diagnostic such as the ESS may differ in its last
+        bit where XLA fuses across the copies). Still one jitted call and one device round
+        trip for all E; compiling it takes about E times as long as the one-episode update
+        (once per planner)."""
         e = self.episodes
         grouped = jax.tree.map(lambda x: x.reshape(e, x.shape[0] // e, *x.shape[1:]), traj)
         one = functools.partial(self._update_fn, final=final, next_iteration=next_iteration)
