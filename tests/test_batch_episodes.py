@@ -327,3 +327,51 @@ def test_batched_runs_refuse_what_they_cannot_run():
         warnings.simplefilter("error")
         assert len(run_episodes_batched(POINT_NAV, batch, [0],
                                         env_kwargs={"max_episode_steps": 2})) == 1
+
+
+# --------------------------------------------------------------------------- mppi-gym eval
+
+
+def eval_run(argv: list[str]) -> int:
+    from mppi_gym.cli import main
+
+    try:
+        return main(argv)
+    except SystemExit as stop:
+        return int(stop.code or 0)
+
+
+EVAL = ["eval", POINT_NAV, "--samples", str(K), "--horizon", str(T), "--engine", "mujoco",
+        "--env-kwarg", "max_episode_steps=4", "--episodes", "3"]
+
+
+def test_eval_batch_episodes_reports_what_one_at_a_time_reports(tmp_path):
+    import json
+
+    reports = {}
+    for batch in (1, 2):
+        out = tmp_path / f"batch{batch}"
+        assert eval_run([*EVAL, "--batch-episodes", str(batch), "--out", str(out),
+                         "--json"]) == 0
+        reports[batch] = json.loads((out / "episodes.json").read_text())
+    assert reports[2]["batch_episodes"] == 2 and reports[2]["complete"]
+
+    def results(report: dict) -> list[dict]:
+        return [{k: v for k, v in e.items() if not (k.startswith("act_ms")
+                                                    or k == "first_act_ms")}
+                for e in report["episodes"]]
+
+    assert results(reports[2]) == results(reports[1])
+    assert [e["seed"] for e in reports[2]["episodes"]] == [0, 1, 2]
+    assert set(reports[2]["files"]) == set(reports[1]["files"])  # the same plots
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--agent", "random"], "--batch-episodes 2 plans several episodes in one call of a "
+                            "sampling planner"),
+    (["--video", "1"], "--video records the episodes of one world"),
+])
+def test_eval_batch_episodes_refuses_what_it_cannot_batch(tmp_path, capsys, extra, message):
+    code = eval_run([*EVAL, "--batch-episodes", "2", *extra, "--out", str(tmp_path / "x")])
+    assert code == 2
+    assert message in capsys.readouterr().err

@@ -6,7 +6,9 @@
     mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,ps,cem --out runs/planners
 
 Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
-episodes ``seed, seed + 1, ...`` of the same world, with a recorder
+episodes ``seed, seed + 1, ...`` of the same world (with ``--batch-episodes E``, a sampling
+planner plans E worlds' episodes in one engine call per step:
+:func:`mppi_gym.evaluation.run_episodes_batched`, the same results per seed), with a recorder
 (:class:`~mppi_gym.evaluate.trace.TraceRecorder`) for the plots and videos. ``--out DIR``
 gets ``episodes.json`` (rewritten after every episode: date, command, machine, the agents'
 specs and settings, their summaries, one record per episode), the PNG plots of
@@ -22,6 +24,7 @@ offscreen GL for ``--video``): one line ``error: ...`` and exit status 2.
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib.util
 import json
 import re
@@ -80,6 +83,10 @@ def _options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per agent")
     p.add_argument("--video", type=non_negative_int, default=0, metavar="K",
                    help="MP4s of the first K episodes of each agent (offscreen GL)")
+    p.add_argument("--batch-episodes", type=positive_int, default=1, metavar="E",
+                   help="a sampling planner plans E episodes (E worlds in lockstep) in one "
+                        "engine call per step (engine mujoco); each seed's result as with 1 "
+                        "(default 1)")
     p.add_argument("--json", action="store_true",
                    help="the summaries as JSON on stdout, no table and no progress bar")
 
@@ -212,6 +219,18 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     from mppi_gym.evaluate.video import check_rendering, prepare_offscreen_gl, release_renderer
     from mppi_gym.settings import replace_from_strings
 
+    batch = args.batch_episodes
+    if batch > 1:
+        others = [s.text for s in args.agents if s.kind not in PLANNER_KINDS]
+        if others:
+            raise SystemExit(f"error: --batch-episodes {batch} plans several episodes in one "
+                             f"call of a sampling planner ({', '.join(PLANNER_KINDS)}); "
+                             f"not one: {', '.join(map(repr, others))}; run those with "
+                             "--batch-episodes 1")
+        if args.video:
+            raise SystemExit(f"error: --video records the episodes of one world; with "
+                             f"--batch-episodes {batch} the episodes run on {batch} worlds: "
+                             "use --batch-episodes 1 for videos")
     if not any(s.kind in PLANNER_KINDS for s in args.agents) and (
             args.samples is not None or args.horizon is not None or args.engine_option
             or args.planner_setting or args.planner_option):
@@ -233,7 +252,8 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
         raise SystemExit(f"error: --planner-option: {err}") from None
     options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
                            engine_options=tuple(args.engine_option),
-                           planner_settings=tuple(args.planner_setting), seed=args.seed)
+                           planner_settings=tuple(args.planner_setting), seed=args.seed,
+                           episodes=batch)
     agents: list[Any] = []
     try:
         if args.video:
@@ -271,7 +291,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from mppi_gym.evaluate.trace import TraceRecorder
     from mppi_gym.evaluate.video import Mp4Writer, release_renderer, render_frame
-    from mppi_gym.evaluation import run_episodes, summarize
+    from mppi_gym.evaluation import run_episodes, run_episodes_batched, summarize
     from mppi_gym.reports.report import IncrementalReport, ReportWriteError
 
     env, agents = _setup(args)
@@ -293,7 +313,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         report = IncrementalReport(out / REPORT, {
             "complete": False, "stopped": None, "env_id": args.id,
             "env_kwargs": args.env_kwargs, "seed": args.seed,
-            "episodes_per_agent": args.episodes, "agents": entries, "episodes": [],
+            "episodes_per_agent": args.episodes, "batch_episodes": args.batch_episodes,
+            "agents": entries, "episodes": [],
             "files": []}, "mppi-gym " + shlex.join(args.argv))
     except ReportWriteError as err:
         for agent in agents:
@@ -312,7 +333,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
                 return Mp4Writer(out / "videos" / f"{_safe(label)}_seed{seed}.mp4", fps)
 
             recorder = TraceRecorder(args.video, open_video, render_frame)
-            run = AgentRun(label, [], recorder.traces)
+            # With --batch-episodes E, one recorder per world; the run's traces in seed order.
+            world_recorders = [TraceRecorder() for _ in range(args.batch_episodes)]
+            batched = args.batch_episodes > 1
+            run = AgentRun(label, [], [] if batched else recorder.traces)
             runs.append(run)
             if not quiet:
                 print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
@@ -321,17 +345,29 @@ def cmd_eval(args: argparse.Namespace) -> int:
                       disable=not show, dynamic_ncols=True) as bar:
 
                 def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
-                         bar: Any = bar, recorder: TraceRecorder = recorder) -> None:
+                         bar: Any = bar, recorder: TraceRecorder = recorder,
+                         world_recorders: list[TraceRecorder] = world_recorders,
+                         batched: bool = batched) -> None:
                     run.results.append(result)
-                    trace = recorder.traces[i]
+                    if batched:  # called in seed order: the trace of this seed's episode
+                        trace = next(t for r in world_recorders for t in r.traces
+                                     if t.seed == result.seed)
+                        run.traces.append(trace)
+                    else:
+                        trace = recorder.traces[i]
                     entry["summary"] = summarize(run.results)
                     report.add("episodes", episode_record(run.label, result, dt, trace.video,
                                                           out, trace.effort))
                     bar.update(1)
                     bar.set_postfix(successes=sum(r.is_success for r in run.results))
 
-                run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
-                             recorder=recorder)
+                if batched:
+                    seeds = range(args.seed, args.seed + args.episodes)
+                    run_episodes_batched(functools.partial(_world, args), agent.policy, seeds,
+                                         progress=done, recorders=world_recorders)
+                else:
+                    run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
+                                 recorder=recorder)
     except ReportWriteError as err:  # the path passed its check, the system refused later
         raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:

@@ -133,6 +133,7 @@ class AgentOptions:
         planner_settings: ``PLANNER.KEY=VALUE`` fields of a planner's settings, e.g.
             ``cem.elite_fraction=0.2``.
         seed: the run's seed: MPPI's noise and the random agent's draws.
+        episodes: episodes a sampling planner plans together in one engine call (1: one).
     """
 
     engine: str = "auto"
@@ -141,6 +142,7 @@ class AgentOptions:
     engine_options: tuple[str, ...] = ()
     planner_settings: tuple[str, ...] = ()
     seed: int = 0
+    episodes: int = 1
 
     def settings_of(self, planner: str) -> tuple[str, ...]:
         """The ``KEY=VALUE`` items of :attr:`planner_settings` that name ``planner``; a
@@ -309,7 +311,7 @@ def _load_planner(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> Loade
                           planner_settings=options.settings_of(spec.kind),
                           engine=options.engine, engine_options=options.engine_options,
                           num_samples=options.num_samples, horizon=options.horizon,
-                          seed=options.seed)
+                          seed=options.seed, episodes=options.episodes)
     rule: Any = agent.planner_settings
     engine_settings: Any = agent.engine.settings  # a frozen dataclass of that engine
     return LoadedAgent(spec, agent, {
