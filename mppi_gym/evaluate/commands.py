@@ -4,11 +4,11 @@
     mppi-gym eval mppi_gym/PointNav-v0 --agent sb3:ppo.zip --episodes 20 --video 2 --out runs/ppo
     mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,sb3:ppo.zip,random --out runs/cmp
     mppi-gym compare mppi_gym/PointNav-v0 --agents mppi,ps,cem --out runs/planners
+    mppi-gym eval mppi_gym/PointNav-v0 --agent my_planners:BestFew --out runs/best_few
 
 Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
-episodes ``seed, seed + 1, ...`` of the same world (with ``--batch-episodes E``, a sampling
-planner plans E worlds' episodes in one engine call per step:
-:func:`mppi_gym.evaluation.run_episodes_batched`, the same results per seed), with a recorder
+episodes ``seed, seed + 1, ...`` of the same world (``--batch-episodes``: :mod:`.batch_eval`),
+with a recorder
 (:class:`~mppi_gym.evaluate.trace.TraceRecorder`) for the plots and videos. ``--out DIR``
 gets ``episodes.json`` (rewritten after every episode: date, command, machine, the agents'
 specs and settings, their summaries, one record per episode), the PNG plots of
@@ -24,7 +24,6 @@ offscreen GL for ``--video``): one line ``error: ...`` and exit status 2.
 from __future__ import annotations
 
 import argparse
-import functools
 import importlib.util
 import json
 import re
@@ -36,13 +35,16 @@ from typing import Any
 
 import numpy as np
 
+from mppi_gym.cluster.options import add_ray_arguments, cluster_options
+from mppi_gym.cluster.ray_backend import ClusterError
 from mppi_gym.envs.registry import env_id_argument
+from mppi_gym.evaluate.batch_eval import add_batch_argument, check_batch_options, run_agent
 from mppi_gym.evaluate.plots import AgentRun, plot_all, time_to_success
 from mppi_gym.reports.report import check_output_path, mean_std
 from mppi_gym.settings.arguments import non_negative_int, positive_int
 
 __all__ = ["add_eval_command", "episode_record", "output_dir", "progress_enabled",
-           "summary_table"]
+           "safe_label", "summary_table"]
 
 REPORT = "episodes.json"
 EVAL_EXTRAS = {"matplotlib": "matplotlib", "tqdm": "tqdm"}
@@ -83,19 +85,21 @@ def _options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per agent")
     p.add_argument("--video", type=non_negative_int, default=0, metavar="K",
                    help="MP4s of the first K episodes of each agent (offscreen GL)")
-    p.add_argument("--batch-episodes", type=positive_int, default=1, metavar="E",
-                   help="a sampling planner plans E episodes (E worlds in lockstep) in one "
-                        "engine call per step (engine mujoco); each seed's result as with 1 "
-                        "(default 1)")
+    add_batch_argument(p)
     p.add_argument("--json", action="store_true",
                    help="the summaries as JSON on stdout, no table and no progress bar")
+    add_ray_arguments(p)
+    p.add_argument("--no-plots", action="store_true",
+                   help="write the report (and videos) only, no PNG plots: for sweeps that "
+                        "keep only the numbers")
 
 
 def add_eval_command(subparsers: Any) -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     """Add ``eval`` and ``compare`` to the CLI's subparsers; the CLI adds the shared options
     (engine, K, T, seed, ...: :mod:`mppi_gym.cli_args`) to both returned parsers."""
-    forms = ("a sampling planner (mppi, ps, cem, annealed, risk), random, sb3:PATH, "
-             "sb3:ALGO:PATH (PPO, A2C, SAC, TD3) or brax:PATH")
+    forms = ("a sampling planner (mppi, ps, cem, annealed, risk, or one of your own: "
+             "MODULE:CLASS or FILE.py:CLASS), random, sb3:PATH, sb3:ALGO:PATH (PPO, A2C, SAC, "
+             "TD3) or brax:PATH")
     examples = "examples:\n" + __doc__.split("\n\n")[1]
     p = subparsers.add_parser(
         "eval", help="evaluate one agent: report, summary table, plots, videos",
@@ -219,24 +223,12 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     from mppi_gym.evaluate.video import check_rendering, prepare_offscreen_gl, release_renderer
     from mppi_gym.settings import replace_from_strings
 
-    batch = args.batch_episodes
-    if batch > 1:
-        others = [s.text for s in args.agents if s.kind not in PLANNER_KINDS]
-        if others:
-            raise SystemExit(f"error: --batch-episodes {batch} plans several episodes in one "
-                             f"call of a sampling planner ({', '.join(PLANNER_KINDS)}); "
-                             f"not one: {', '.join(map(repr, others))}; run those with "
-                             "--batch-episodes 1")
-        if args.video:
-            raise SystemExit(f"error: --video records the episodes of one world; with "
-                             f"--batch-episodes {batch} the episodes run on {batch} worlds: "
-                             "use --batch-episodes 1 for videos")
-    if not any(s.kind in PLANNER_KINDS for s in args.agents) and (
+    if not any(s.planner is not None for s in args.agents) and (
             args.samples is not None or args.horizon is not None or args.engine_option
             or args.planner_setting or args.planner_option):
         raise SystemExit("error: --samples, --horizon, --engine-option, --planner-setting and "
                          "--planner-option set a sampling planner, and no agent is one "
-                         f"({', '.join(PLANNER_KINDS)})")
+                         f"({', '.join(PLANNER_KINDS)}, or MODULE:CLASS)")
     _check_extras(bool(args.video))
     if args.video:
         try:
@@ -253,7 +245,7 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
                            engine_options=tuple(args.engine_option),
                            planner_settings=tuple(args.planner_setting), seed=args.seed,
-                           episodes=batch)
+                           agents=tuple(args.agents), episodes=args.batch_episodes)
     agents: list[Any] = []
     try:
         if args.video:
@@ -280,7 +272,8 @@ def _strict(x: Any) -> Any:
     return x
 
 
-def _safe(label: str) -> str:
+def safe_label(label: str) -> str:
+    """``label`` as a file name (a video's)."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", label)
 
 
@@ -291,10 +284,24 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from mppi_gym.evaluate.trace import TraceRecorder
     from mppi_gym.evaluate.video import Mp4Writer, release_renderer, render_frame
-    from mppi_gym.evaluation import run_episodes, run_episodes_batched, summarize
+    from mppi_gym.evaluation import summarize
     from mppi_gym.reports.report import IncrementalReport, ReportWriteError
 
-    env, agents = _setup(args)
+    ray_options = cluster_options(args)  # a --ray-* option without --ray fails here
+    check_batch_options(args, ray=ray_options is not None)
+    cluster: Any = None
+    if ray_options is not None:
+        # Joined first: Ray missing or an address that does not answer is one line before
+        # anything is built, and Ray starts its processes before JAX runs here.
+        from mppi_gym.evaluate.distributed import open_cluster
+
+        cluster = open_cluster(ray_options, args)
+    try:
+        env, agents = _setup(args)
+    except BaseException:
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
+        raise
     out: Path = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -302,6 +309,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         for agent in agents:
             agent.close()
         env.close()
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
         raise SystemExit(f"error: --out {out}: cannot make the folder: "
                          f"{err.strerror or err}") from None
     fps = float(env.metadata.get("render_fps") or 30)
@@ -315,60 +324,56 @@ def cmd_eval(args: argparse.Namespace) -> int:
             "env_kwargs": args.env_kwargs, "seed": args.seed,
             "episodes_per_agent": args.episodes, "batch_episodes": args.batch_episodes,
             "agents": entries, "episodes": [],
-            "files": []}, "mppi-gym " + shlex.join(args.argv))
+            "files": [], **({"cluster": cluster.describe()} if cluster else {})},
+            "mppi-gym " + shlex.join(args.argv))
     except ReportWriteError as err:
         for agent in agents:
             agent.close()
         env.close()
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
         raise SystemExit(f"error: {err}") from None
     show = progress_enabled(sys.stderr, args.json)
     runs: list[AgentRun] = []
     recorder: TraceRecorder | None = None
     code = 0
     try:
-        for agent, entry in zip(agents, entries, strict=True):
-            label = agent.spec.label
+        if cluster is not None:
+            from mppi_gym.evaluate.distributed import run_on_cluster
 
-            def open_video(seed: int, label: str = label) -> Mp4Writer:
-                return Mp4Writer(out / "videos" / f"{_safe(label)}_seed{seed}.mp4", fps)
+            run_on_cluster(cluster, args, agents, entries, runs, report, fps, dt, show)
+        else:
+            for agent, entry in zip(agents, entries, strict=True):
+                label = agent.spec.label
 
-            recorder = TraceRecorder(args.video, open_video, render_frame)
-            # With --batch-episodes E, one recorder per world; the run's traces in seed order.
-            world_recorders = [TraceRecorder() for _ in range(args.batch_episodes)]
-            batched = args.batch_episodes > 1
-            run = AgentRun(label, [], [] if batched else recorder.traces)
-            runs.append(run)
-            if not quiet:
-                print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
-                      file=sys.stderr)
-            with tqdm(total=args.episodes, desc=label, unit="episode", file=sys.stderr,
-                      disable=not show, dynamic_ncols=True) as bar:
+                def open_video(seed: int, label: str = label) -> Mp4Writer:
+                    return Mp4Writer(out / "videos" / f"{safe_label(label)}_seed{seed}.mp4", fps)
 
-                def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
-                         bar: Any = bar, recorder: TraceRecorder = recorder,
-                         world_recorders: list[TraceRecorder] = world_recorders,
-                         batched: bool = batched) -> None:
-                    run.results.append(result)
-                    if batched:  # called in seed order: the trace of this seed's episode
-                        trace = next(t for r in world_recorders for t in r.traces
-                                     if t.seed == result.seed)
-                        run.traces.append(trace)
-                    else:
-                        trace = recorder.traces[i]
-                    entry["summary"] = summarize(run.results)
-                    report.add("episodes", episode_record(run.label, result, dt, trace.video,
-                                                          out, trace.effort))
-                    bar.update(1)
-                    bar.set_postfix(successes=sum(r.is_success for r in run.results))
+                recorder = TraceRecorder(args.video, open_video, render_frame)
+                run = AgentRun(label, [], [] if args.batch_episodes > 1 else recorder.traces)
+                runs.append(run)
+                if not quiet:
+                    print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
+                          file=sys.stderr)
+                with tqdm(total=args.episodes, desc=label, unit="episode", file=sys.stderr,
+                          disable=not show, dynamic_ncols=True) as bar:
 
-                if batched:
-                    seeds = range(args.seed, args.seed + args.episodes)
-                    run_episodes_batched(functools.partial(_world, args), agent.policy, seeds,
-                                         progress=done, recorders=world_recorders)
-                else:
-                    run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
-                                 recorder=recorder)
+                    def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
+                             bar: Any = bar) -> None:
+                        run.results.append(result)
+                        trace = run.traces[i]
+                        entry["summary"] = summarize(run.results)
+                        report.add("episodes", episode_record(run.label, result, dt, trace.video,
+                                                              out, trace.effort))
+                        bar.update(1)
+                        bar.set_postfix(successes=sum(r.is_success for r in run.results))
+
+                    run_agent(args, env, agent.policy, recorder, run.traces, done,
+                              lambda: _world(args))
     except ReportWriteError as err:  # the path passed its check, the system refused later
+        raise SystemExit(f"error: {err}") from None
+    except ClusterError as err:  # e.g. an episode that kept killing its workers
+        report.update(stopped=f"{type(err).__name__}: {err}")
         raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:
         report.doc["stopped"] = "KeyboardInterrupt"
@@ -383,7 +388,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             agent.close()
         env.close()
         release_renderer(env)
-    files = [str(p.relative_to(out)) for p in plot_all(runs, out)]
+        if cluster is not None:
+            report.doc["cluster"] = cluster.describe()
+            cluster.__exit__(None, None, None)
+    files = [] if args.no_plots else [str(p.relative_to(out)) for p in plot_all(runs, out)]
     files += sorted(str(t.video.relative_to(out)) for r in runs for t in r.traces if t.video)
     _same_keys(report.doc["episodes"])
     report.update(complete=code == 0, files=files)
