@@ -7,7 +7,8 @@
     mppi-gym eval mppi_gym/PointNav-v0 --agent my_planners:BestFew --out runs/best_few
 
 Every agent runs through the one evaluation loop (:func:`mppi_gym.evaluation.run_episodes`) on
-episodes ``seed, seed + 1, ...`` of the same world, with a recorder
+episodes ``seed, seed + 1, ...`` of the same world (``--batch-episodes``: :mod:`.batch_eval`),
+with a recorder
 (:class:`~mppi_gym.evaluate.trace.TraceRecorder`) for the plots and videos. ``--out DIR``
 gets ``episodes.json`` (rewritten after every episode: date, command, machine, the agents'
 specs and settings, their summaries, one record per episode), the PNG plots of
@@ -36,6 +37,7 @@ import numpy as np
 from mppi_gym.cluster.options import add_ray_arguments, cluster_options
 from mppi_gym.cluster.ray_backend import ClusterError
 from mppi_gym.envs.registry import env_id_argument
+from mppi_gym.evaluate.batch_eval import add_batch_argument, check_batch_options, run_agent
 from mppi_gym.evaluate.plots import AgentRun, plot_all, time_to_success
 from mppi_gym.evaluate.records import episode_record, safe_label
 from mppi_gym.reports.report import check_output_path, mean_std
@@ -82,6 +84,7 @@ def _options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per agent")
     p.add_argument("--video", type=non_negative_int, default=0, metavar="K",
                    help="MP4s of the first K episodes of each agent (offscreen GL)")
+    add_batch_argument(p)
     p.add_argument("--json", action="store_true",
                    help="the summaries as JSON on stdout, no table and no progress bar")
     add_ray_arguments(p)
@@ -221,7 +224,7 @@ def _setup(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     options = AgentOptions(engine=args.engine, num_samples=args.samples, horizon=args.horizon,
                            engine_options=tuple(args.engine_option),
                            planner_settings=tuple(args.planner_setting), seed=args.seed,
-                           agents=tuple(args.agents))
+                           agents=tuple(args.agents), episodes=args.batch_episodes)
     agents: list[Any] = []
     try:
         if args.video:
@@ -255,10 +258,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from mppi_gym.evaluate.trace import TraceRecorder
     from mppi_gym.evaluate.video import Mp4Writer, release_renderer, render_frame
-    from mppi_gym.evaluation import run_episodes, summarize
+    from mppi_gym.evaluation import summarize
     from mppi_gym.reports.report import IncrementalReport, ReportWriteError
 
     ray_options = cluster_options(args)  # a --ray-* option without --ray fails here
+    check_batch_options(args, ray=ray_options is not None)
     cluster: Any = None
     if ray_options is not None:
         # Joined first: Ray missing or an address that does not answer is one line before
@@ -292,7 +296,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         report = IncrementalReport(out / REPORT, {
             "complete": False, "stopped": None, "env_id": args.id,
             "env_kwargs": args.env_kwargs, "seed": args.seed,
-            "episodes_per_agent": args.episodes, "agents": entries, "episodes": [],
+            "episodes_per_agent": args.episodes, "batch_episodes": args.batch_episodes,
+            "agents": entries, "episodes": [],
             "files": [], **({"cluster": cluster.describe()} if cluster else {})},
             "mppi-gym " + shlex.join(args.argv))
     except ReportWriteError as err:
@@ -319,7 +324,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                     return Mp4Writer(out / "videos" / f"{safe_label(label)}_seed{seed}.mp4", fps)
 
                 recorder = TraceRecorder(args.video, open_video, render_frame)
-                run = AgentRun(label, [], recorder.traces)
+                run = AgentRun(label, [], [] if args.batch_episodes > 1 else recorder.traces)
                 runs.append(run)
                 if not quiet:
                     print(f"{args.id}: {label}, {args.episodes} episodes from seed {args.seed}",
@@ -328,17 +333,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
                           disable=not show, dynamic_ncols=True) as bar:
 
                     def done(i: int, result: Any, run: AgentRun = run, entry: dict = entry,
-                             bar: Any = bar, recorder: TraceRecorder = recorder) -> None:
+                             bar: Any = bar) -> None:
                         run.results.append(result)
-                        trace = recorder.traces[i]
+                        trace = run.traces[i]
                         entry["summary"] = summarize(run.results)
                         report.add("episodes", episode_record(run.label, result, dt, trace.video,
                                                               out, trace.effort))
                         bar.update(1)
                         bar.set_postfix(successes=sum(r.is_success for r in run.results))
 
-                    run_episodes(env, agent.policy, args.episodes, args.seed, progress=done,
-                                 recorder=recorder)
+                    run_agent(args, env, agent.policy, recorder, run.traces, done,
+                              lambda: _world(args))
     except ReportWriteError as err:  # the path passed its check, the system refused later
         raise SystemExit(f"error: {err}") from None
     except ClusterError as err:  # e.g. an episode that kept killing its workers

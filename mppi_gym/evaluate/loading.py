@@ -165,6 +165,7 @@ class AgentOptions:
         seed: the run's seed: MPPI's noise and the random agent's draws.
         agents: every agent of the evaluation, so that a setting for another agent's
             external planner is told from a misspelt one.
+        episodes: episodes a sampling planner plans together in one engine call (1: one).
     """
 
     engine: str = "auto"
@@ -174,6 +175,7 @@ class AgentOptions:
     planner_settings: tuple[str, ...] = ()
     seed: int = 0
     agents: tuple[AgentSpec, ...] = ()
+    episodes: int = 1
 
     def settings_of(self, spec: AgentSpec) -> tuple[str, ...]:
         """The ``KEY=VALUE`` items of :attr:`planner_settings` that name ``spec``'s planner;
@@ -354,7 +356,7 @@ def _load_planner(spec: AgentSpec, env: gym.Env, options: AgentOptions) -> Loade
                           planner_settings=options.settings_of(spec),
                           engine=options.engine, engine_options=options.engine_options,
                           num_samples=options.num_samples, horizon=options.horizon,
-                          seed=options.seed)
+                          seed=options.seed, episodes=options.episodes)
     rule: Any = agent.planner_settings
     engine_settings: Any = agent.engine.settings  # a frozen dataclass of that engine
     planner: dict[str, Any] = {"name": spec.planner, "settings": dataclasses.asdict(rule)}

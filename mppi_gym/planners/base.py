@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mppi_gym.engines import Engine, State, Trajectory, engine_class, resolve_engine
+from mppi_gym.planners.batched import EpisodeBatch, engine_groups, episode_count
 from mppi_gym.planners.formulas import (
     discounted_cost,
     effective_sample_size,
@@ -59,7 +60,7 @@ class PlanUpdate(NamedTuple):
     eta: Any = float("nan")  # () MPPI's sum of unnormalised weights, for the diagnostics
 
 
-class SamplingPlanner:
+class SamplingPlanner(EpisodeBatch):
     """A sampling planner on a batched, domain-randomized copy of a task's MuJoCo model.
 
     Args:
@@ -75,6 +76,8 @@ class SamplingPlanner:
             ``Settings()``.
         pinned_host, xla_command_buffers: how the update after the rollout is compiled (see
             :func:`jit_update`); they change its speed, never its result.
+        episodes: E >= 1 independent episodes planned together in one engine call (see
+            "Several episodes per call" below); default 1.
 
     Use it as ``action = agent.act(obs)`` in an ordinary Gymnasium loop, or through the SB3-style
     ``predict``; call ``reset()`` at the start of every episode. ``stage_timer``, when set to a
@@ -83,6 +86,9 @@ class SamplingPlanner:
 
     A subclass sets ``name``, ``Settings`` and defines :meth:`init_state` and :meth:`update`;
     it may override :meth:`noise_scale` and ``iterations`` (rounds per control step).
+
+    Several episodes per call (``episodes`` E > 1, engine mujoco): see
+    :class:`~mppi_gym.planners.batched.EpisodeBatch` (``act_batch``, ``last_batch``).
     """
 
     name: ClassVar[str] = "sampling"
@@ -98,8 +104,10 @@ class SamplingPlanner:
         planner_settings: Any = None,
         pinned_host: bool | None = None,
         xla_command_buffers: bool = True,
+        episodes: int = 1,
     ) -> None:
         kind = type(self).__name__
+        self.episodes = episode_count(episodes)
         if not isinstance(task, Task):
             raise TypeError(
                 f"{kind} takes a Task, got {task!r}; for a registered id use "
@@ -126,10 +134,12 @@ class SamplingPlanner:
             raise TypeError(f"engine {self.engine_name!r} takes "
                             f"{ENGINE_SETTINGS[self.engine_name].__name__}, got "
                             f"{type(settings).__name__}")
+        groups = engine_groups(self.episodes, engine_cls, self.engine_name)
         model, self.variants, self.randomization = task.planner_models(
             cfg.num_variants, cfg.seed, engine_cls.varies_meshes)
-        self.engine: Engine = engine_cls(self.variants, cfg.num_samples, cfg.horizon,
-                                         task.planner_substeps, settings)
+        self.engine: Engine = engine_cls(self.variants, self.episodes * cfg.num_samples,
+                                         cfg.horizon, task.planner_substeps, settings,
+                                         **groups)
         self.nu = model.nu
         limited = model.actuator_ctrllimited.astype(bool)
         self.low = jnp.asarray(np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf))
@@ -150,6 +160,7 @@ class SamplingPlanner:
         self.last: PlanDiagnostics | None = None
         self._warned_mujoco = False  # MuJoCo's warnings are shown once per agent
         self._closed = False
+        self._init_batch()
 
     # ------------------------------------------------------------------ the rule
 
@@ -202,16 +213,6 @@ class SamplingPlanner:
         else:
             controls = self._perturb(plan, state, 0)
         return WarmStart(controls, state)
-
-    def reset(self, seed: int | None = None) -> None:
-        """Forget every slot's warm start and rule state; with a seed, redraw the noise."""
-        self._plans.clear()
-        if seed is not None:
-            if (not isinstance(seed, int | np.integer) or isinstance(seed, bool | np.bool_)
-                    or seed < 0):
-                raise ValueError(f"seed must be a non-negative int (NumPy's seed range) or "
-                                 f"None, got {seed!r}")
-            self._noise = self._draw_noise(seed)
 
     # ------------------------------------------------------------------ planning
 
@@ -348,8 +349,9 @@ class SamplingPlanner:
         return np.asarray(action, dtype=np.float32)
 
     def act(self, obs: Any) -> np.ndarray:
-        """(nu,) action for one observation (obs_dim,)."""
+        """(nu,) action for one observation (obs_dim,) (a planner of one episode)."""
         self._check_open()
+        self._refuse_one_observation()
         return self._plan(obs, slot=0)
 
     def predict(
@@ -362,10 +364,19 @@ class SamplingPlanner:
         """SB3-style: (obs_dim,) -> ((nu,), None) or a batch (n, obs_dim) -> ((n, nu), None).
 
         Each row of a batch keeps its own warm start; ``episode_start[i]`` resets row i's.
-        The planner is deterministic given its seed, so ``deterministic`` changes nothing.
+        With ``episodes`` E > 1 the batch must have E rows (a vector env of E worlds), planned
+        in one engine call (:meth:`act_batch`); with E = 1, one call per row. The planner is
+        deterministic given its seed, so ``deterministic`` changes nothing.
         """
         self._check_open()
         obs = as_observation(observation)
+        if self.episodes > 1:
+            if obs.ndim != 2 or len(obs) != self.episodes:
+                raise ValueError(
+                    f"observation has shape {obs.shape}; this {type(self).__name__} plans "
+                    f"episodes={self.episodes} in one call: pass ({self.episodes}, "
+                    f"{self.task.obs_dim}), one row per world, or build it with episodes=1")
+            return self.act_batch(obs, episode_start), None
         if obs.ndim == 1:
             if episode_start is not None and np.size(episode_start) != 1:
                 raise ValueError(f"episode_start has {np.size(episode_start)} entries for one "
