@@ -87,6 +87,7 @@ class TrainRun:
     features: str | None = None
     n_envs: int = 1
     wall_limit_s: float | None = None
+    threads: int = 1  # torch's CPU threads; with 1 the run is deterministic given the seed
     resumed_from: str | None = None  # the checkpoint it went on from (``train(resume=...)``)
     resumed_steps: int = 0  # that checkpoint's steps; ``trained_steps`` counts on from them
     trained_steps: int = 0  # less than ``timesteps`` where the wall limit stopped the run
@@ -161,9 +162,10 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
           reward_weights: Mapping[str, float] | None = None,
           env_options: Mapping[str, Any] | None = None,
           resume: str | os.PathLike[str] | None = None,
-          progress: Callable[[CurvePoint], None] | None = None) -> TrainRun:
+          progress: Callable[[CurvePoint], None] | None = None,
+          threads: int = 1) -> TrainRun:
     """Train ``algo`` on ``env_id`` with ``reward`` ("cost" or "shaped") for ``timesteps``
-    steps on one CPU thread; checkpoints and the curve go to ``out``.
+    steps on ``threads`` CPU threads (default one); checkpoints and the curve go to ``out``.
 
     Writes ``out/model.zip`` (+ ``model.vecnormalize.pkl``): the checkpoint of the best
     learning-curve point (success rate, then return, on seeds EVAL_SEED, ...), and
@@ -197,6 +199,9 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
             The algorithm's settings are the checkpoint's; ``overrides`` and ``entry`` then
             only label the run. Steps count on from the checkpoint's.
         progress: called with every new curve point.
+        threads: torch's CPU threads (``torch.set_num_threads``, for this process). With one,
+            the same seed gives the same run, bit for bit, in any process on the same
+            machine (a seed sweep's Ray workers included); more threads may reorder sums.
     """
     import torch
 
@@ -205,7 +210,9 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     if timesteps < 1 or eval_every < 1 or eval_episodes < 1 or n_envs < 1:
         raise ValueError(f"timesteps, eval_every, eval_episodes and n_envs must be >= 1, got "
                          f"{timesteps}, {eval_every}, {eval_episodes}, {n_envs}")
-    torch.set_num_threads(1)
+    if not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads must be a positive int, got {threads!r}")
+    torch.set_num_threads(threads)
     zoo = zoo_entry(algo, entry)
     hyper = {**zoo.kwargs, **(overrides or {})}
     options = dict(env_options or {})
@@ -262,7 +269,7 @@ def train(env_id: str, algo: str, reward: str, timesteps: int, out: str | os.Pat
     run = TrainRun(env_id, algo, next(k for k, v in ZOO_ENTRIES.items() if v is zoo),
                    {"source": zoo.source, **hyper, "norm_obs": zoo.norm_obs,
                     "norm_reward": zoo.norm_reward}, reward, env_kwargs, timesteps, seed,
-                   max_steps, features, n_envs, wall_limit_s,
+                   max_steps, features, n_envs, wall_limit_s, threads,
                    resumed_from=str(resume) if resume is not None else None,
                    resumed_steps=int(model.num_timesteps) if resume is not None else 0)
 

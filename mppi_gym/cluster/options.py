@@ -70,12 +70,13 @@ def ray_address(text: str) -> str:
     raise argparse.ArgumentTypeError(f"expected {ADDRESS_FORMS}, got {text!r}")
 
 
-def add_ray_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--ray``, ``--ray-workers``, ``--ray-cores`` and ``--ray-timeout`` to ``parser``."""
-    group = parser.add_argument_group("cluster (episodes as tasks on Ray workers)")
+def add_ray_arguments(parser: argparse.ArgumentParser, jobs: str = "episodes") -> None:
+    """Add ``--ray``, ``--ray-workers``, ``--ray-cores`` and ``--ray-timeout`` to ``parser``;
+    ``jobs`` names what runs on the workers in the help (``scripts/train_sb3.py``: seeds)."""
+    group = parser.add_argument_group(f"cluster ({jobs} as tasks on Ray workers)")
     group.add_argument("--ray", nargs="?", const=LOCAL, default=None, type=ray_address,
                        metavar="ADDRESS",
-                       help="run the episodes on Ray workers: no ADDRESS starts Ray on this "
+                       help=f"run the {jobs} on Ray workers: no ADDRESS starts Ray on this "
                             "machine; auto joins the cluster started with `ray start`, "
                             "ray://HOST:PORT one through Ray Client")
     group.add_argument("--ray-workers", type=positive_int, default=None, metavar="N",
