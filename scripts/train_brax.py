@@ -13,14 +13,17 @@ the SB3 baselines train on) with the potential's discount `--shaping-gamma` (def
 `--discounting`, which keeps the shaping policy-invariant, as SB3's training does);
 `--features NAME` gives the policy the feature map of `mppi_gym.agents.sb3_features`.
 
-Training runs on JAX's default device (the GPU where there is one; on a CPU only small models
-are practical). `--max-wall-s` ends training at the first Brax evaluation after which another
-stretch between evaluations like the last would pass that many seconds since the start
-(compilation included), and keeps the policy evaluated there. The evaluation is
-`mppi_gym.evaluation.run_episodes` with seeds 0..N-1, the loop `mppi-gym run` uses for MPPI, so
-the JSON reports compare line by line; the training layouts come from seeds 1_000_000 and up
-(see `mppi_gym.agents.brax_ppo`). The report also holds the training budget (steps, wall time,
-steps/s, the JAX devices) and the learning curve: Brax's evaluation metrics at every progress
+Training runs on every local device of JAX's default backend (all GPUs of the machine, Brax's
+own `pmap` over them; on a CPU only small models are practical); `--devices N` takes the first
+N. `--num-envs` and `--batch-size` must be multiples of the device count: another value is
+refused naming both numbers (not rounded, so the report's settings are those that trained).
+`--max-wall-s` ends training at the first Brax evaluation after which another stretch between
+evaluations like the last would pass that many seconds since the start (compilation included),
+and keeps the policy evaluated there. The evaluation is `mppi_gym.evaluation.run_episodes` with
+seeds 0..N-1, the loop `mppi-gym run` uses for MPPI, so the JSON reports compare line by line;
+the training layouts come from seeds 1_000_000 and up (see `mppi_gym.agents.brax_ppo`). The
+report also holds the training budget (steps, wall time, steps/s, the count, kinds and names of
+the devices it trained on) and the learning curve: Brax's evaluation metrics at every progress
 call (`eval/episode_reward`, `eval/episode_success` = the success rate, ...), with the wall
 time of each.
 """
@@ -37,6 +40,7 @@ from typing import Any
 import jax
 
 import mppi_gym  # noqa: F401 - registers the ids
+from mppi_gym.agents import brax_ppo
 from mppi_gym.agents.brax_ppo import REWARDS, PPOConfig, TaskBraxEnv, save_policy, train_ppo
 from mppi_gym.agents.sb3_features import FEATURE_MAPS
 from mppi_gym.evaluate.brax_training import (
@@ -92,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-wall-s", type=float, default=None,
                    help="wall budget [s] of setup and training (see above)")
     p.add_argument("--layouts", type=int, default=256, help="training episode starts")
+    p.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="train on the first N local devices (default: all, e.g. every GPU)")
     p.add_argument("--seed", type=int, default=0, help="training seed; evaluation uses 0..N-1")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
     p.add_argument("--model", default=None, help="save the trained policy here (.npz)")
@@ -111,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
             policy_hidden_layer_sizes=args.policy_layers,
             value_hidden_layer_sizes=args.value_layers, num_evals=args.num_evals,
             num_eval_envs=args.num_eval_envs, num_resets_per_eval=args.num_resets_per_eval)
+        devices = brax_ppo.training_devices(args.devices)
+        brax_ppo.check_devices(config, len(devices))
     except ValueError as err:
         p.error(str(err))
     weights = None
@@ -140,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
 
     policy, metrics = train_ppo(env, config, seed=args.seed, progress=log,
                                 max_wall_s=(None if args.max_wall_s is None
-                                            else max(args.max_wall_s - setup_s, 0.0)))
+                                            else max(args.max_wall_s - setup_s, 0.0)),
+                                devices=len(devices))
     train_s = time.perf_counter() - start - setup_s
     steps = int(metrics["training/env_steps"])
     if args.model:
@@ -154,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         reward_weights=dataclasses.asdict(weights) if weights is not None else None,
         shaping_gamma=shaping_gamma if args.reward == "shaped" else None,
         layouts=args.layouts, train_seed=args.seed,
-        devices=[str(device) for device in jax.devices()], backend=jax.default_backend(),
+        **brax_ppo.device_record(devices), backend=jax.default_backend(),
         train_steps=steps, setup_s=setup_s, train_s=train_s,
         train_steps_per_s=steps / train_s if train_s > 0 else None,
         train_steps_per_s_after_compile=steps_per_s_after_compile(progress),
@@ -162,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         max_wall_s=args.max_wall_s, eval_s=eval_s, progress=progress, final_metrics=metrics)
     summary = record["summary"]
     print(f"{args.id} Brax PPO ({args.reward}, features {args.features}) after {steps} steps "
-          f"({train_s:.0f} s on {jax.default_backend()}): "
+          f"({train_s:.0f} s on {len(devices)} {jax.default_backend()} device(s)): "
           f"{summary['successes']}/{summary['episodes']} successes ({eval_s:.0f} s evaluation)")
     if args.json:
         write_report(args.json, record,

@@ -6,6 +6,11 @@ and a short training run (which only has to run and give a usable agent, not to 
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -16,7 +21,15 @@ import jax
 import jax.numpy as jnp
 
 import mppi_gym  # noqa: F401 - registers the ids
-from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, to_ctrl, train_ppo
+from mppi_gym.agents.brax_ppo import (
+    PPOConfig,
+    TaskBraxEnv,
+    check_devices,
+    device_record,
+    to_ctrl,
+    train_ppo,
+    training_devices,
+)
 from mppi_gym.evaluation import run_episodes
 
 ENV_ID = "mppi_gym/PointNav-v0"
@@ -83,6 +96,7 @@ def test_short_training_gives_an_agent_for_the_eval_loop(brax_env):
     had_replicated = hasattr(jax, "device_put_replicated")  # JAX >= 0.10 removed it
     policy, metrics = train_ppo(brax_env, config, seed=0)
     assert "training/sps" in metrics
+    assert metrics["training/devices"] == 1  # every local device: this CPU's one
     assert hasattr(jax, "device_put_replicated") == had_replicated, "the shim must not outlive it"
     (result,) = run_episodes(ENV_ID, policy, 1, seed=0)
     assert result.summary()["steps"] > 0
@@ -105,3 +119,61 @@ def test_bad_configs_are_named():
         PPOConfig(num_envs=96, batch_size=10, num_minibatches=1)
     with pytest.raises(ValueError, match="layouts must be a positive int"):
         TaskBraxEnv(ENV_ID, layouts=0)
+
+
+def test_training_uses_every_local_device_and_records_them():
+    devices = training_devices()
+    assert devices == jax.local_devices() and len(devices) == 1  # a CPU: one device
+    record = device_record(devices)
+    assert record["device_count"] == 1 and record["device_kinds"] == ["cpu"]
+    assert record["devices"] == [str(devices[0])]
+    with pytest.raises(ValueError, match=r"devices must be an int from 1 to the 1 local cpu "
+                                         r"device\(s\), got 2"):
+        training_devices(2)
+    with pytest.raises(ValueError, match="got 0"):
+        training_devices(0)
+
+
+def test_a_batch_that_does_not_split_over_the_devices_is_refused():
+    check_devices(PPOConfig(num_envs=8, batch_size=8), 4)  # 2 envs and samples a device
+    with pytest.raises(ValueError, match=r"num_envs 6 does not split over 4 devices .* "
+                                         r"multiple of 4 \(4 or 8\)"):
+        check_devices(PPOConfig(num_envs=6, batch_size=6, num_minibatches=2), 4)
+    with pytest.raises(ValueError, match=r"batch_size 6 does not split over 4 devices"):
+        check_devices(PPOConfig(num_envs=4, batch_size=6, num_minibatches=2), 4)
+
+
+TWO_DEVICES = """
+import pytest
+from mppi_gym.agents.brax_ppo import PPOConfig, TaskBraxEnv, train_ppo, training_devices
+assert len(training_devices()) == 2 and len(training_devices(1)) == 1
+with pytest.raises(ValueError, match="num_envs 3 does not split over 2 devices"):
+    train_ppo(TaskBraxEnv("mppi_gym/PointNav-v0", layouts=1),
+              PPOConfig(num_envs=3, batch_size=3, num_minibatches=1))
+print("ok")
+"""
+
+
+def _two_devices(args: list[str]) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+           "JAX_PLATFORMS": "cpu"}
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
+                          timeout=120, cwd=Path(__file__).resolve().parents[1])
+
+
+def test_two_host_devices_are_used_and_an_odd_batch_refused_before_compiling():
+    """Two CPU devices exist only in a process started with XLA's flag for them. Training on
+    both compiles for over a minute on this CPU (checked by hand: PointNav trains on two,
+    ``training/devices`` 2), so this checks that both are found and that a batch they cannot
+    split is refused, by ``train_ppo`` and by the script, before anything compiles."""
+    done = _two_devices(["-c", TWO_DEVICES])
+    assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
+    script = ["scripts/train_brax.py", "mppi_gym/PointNav-v0", "--json", os.devnull]
+    for extra, message in (
+            (["--num-envs", "6", "--batch-size", "3", "--num-minibatches", "2"],
+             "batch_size 3 does not split over 2 devices (Brax PPO gives each device "
+             "batch_size / 2): use a multiple of 2 (2 or 4), or fewer devices"),
+            (["--devices", "3"], "devices must be an int from 1 to the 2 local cpu device(s), "
+                                 "got 3")):
+        done = _two_devices([*script, *extra])
+        assert done.returncode == 2 and message in done.stderr, done.stderr[-2000:]

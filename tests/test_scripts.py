@@ -42,6 +42,9 @@ def test_train_brax_reports_like_the_mppi_runs(tmp_path):
     assert doc["config"]["num_envs"] == 8 and doc["layouts"] == 2
     assert doc["summary"]["episodes"] == 2 and [e["seed"] for e in doc["episodes"]] == [0, 1]
     assert doc["progress"] and doc["progress"][0]["step"] == 0
+    # Every local device, recorded: on this CPU, one.
+    assert doc["device_count"] == 1 and doc["device_kinds"] == ["cpu"]
+    assert doc["final_metrics"]["training/devices"] == 1
 
 
 def test_rl_results_keeps_start_poses_apart(tmp_path):

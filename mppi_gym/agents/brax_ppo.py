@@ -35,8 +35,8 @@ from mppi_gym.agents.brax_policy import (
 )
 
 __all__ = ["CHECKPOINT_FORMAT", "REWARDS", "BraxPolicy", "PPOConfig", "PolicyCheckpoint",
-           "TaskBraxEnv", "initial_checkpoint", "load_policy", "policy_from_checkpoint",
-           "save_policy", "to_ctrl", "train_ppo"]
+           "TaskBraxEnv", "check_devices", "device_record", "initial_checkpoint", "load_policy",
+           "policy_from_checkpoint", "save_policy", "to_ctrl", "train_ppo", "training_devices"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +80,50 @@ class PPOConfig:
                 f"batch_size x num_minibatches ({self.batch_size} x {self.num_minibatches}) "
                 f"must be a multiple of num_envs ({self.num_envs}), as Brax PPO requires")
 
+
+def training_devices(count: int | None = None) -> list[Any]:
+    """The devices Brax PPO trains on: the first ``count`` of ``jax.local_devices()`` (every
+    local GPU, or the CPU), all of them for None.
+
+    Raises:
+        ValueError: ``count`` not between 1 and the number of local devices.
+    """
+    local = jax.local_devices()
+    if count is None:
+        return list(local)
+    if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= len(local):
+        raise ValueError(f"devices must be an int from 1 to the {len(local)} local "
+                         f"{jax.default_backend()} device(s), got {count!r}")
+    return list(local[:count])
+
+
+def check_devices(config: PPOConfig, count: int) -> None:
+    """Refuse a config that does not split evenly over ``count`` devices.
+
+    Brax PPO runs one copy per device (``pmap``): each gets ``num_envs / count`` envs and
+    ``batch_size / count`` samples of every minibatch, and asserts only the first. Refusing,
+    rather than rounding, keeps the settings a report records the ones that trained.
+
+    Raises:
+        ValueError: naming the setting, its value and the device count, with the nearest
+            values that split.
+    """
+    for name in ("num_envs", "batch_size"):
+        value = getattr(config, name)
+        if value % count:
+            low, high = value - value % count, value - value % count + count
+            fits = f"{low} or {high}" if low else f"{high}"
+            raise ValueError(
+                f"{name} {value} does not split over {count} devices (Brax PPO gives each "
+                f"device {name} / {count}): use a multiple of {count} ({fits}), or fewer "
+                f"devices")
+
+
+def device_record(devices: Any) -> dict[str, Any]:
+    """What a training report says of the devices: their count, kinds and names."""
+    return {"device_count": len(devices),
+            "device_kinds": sorted({str(d.device_kind) for d in devices}),
+            "devices": [str(d) for d in devices]}
 
 
 _PMAP_AXIS = "i"
@@ -145,8 +189,14 @@ class _OutOfTime(Exception):
 
 def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
               progress: Callable[[int, Mapping[str, Any]], None] | None = None,
-              max_wall_s: float | None = None) -> tuple[BraxPolicy, dict[str, Any]]:
+              max_wall_s: float | None = None,
+              devices: int | None = None) -> tuple[BraxPolicy, dict[str, Any]]:
     """Brax PPO on ``env``; returns the deterministic policy and Brax's last metrics.
+
+    Training runs on the first ``devices`` local devices (:func:`training_devices`; None:
+    all of them, e.g. every GPU of the machine), Brax's own data parallelism (``pmap``);
+    ``num_envs`` and ``batch_size`` must split over them (:func:`check_devices`, checked
+    before anything compiles). ``training/devices`` in the metrics is their count.
 
     ``progress(step, metrics)`` is called at every evaluation (``config.num_evals``, the first
     at step 0). With ``max_wall_s``, training ends at the first evaluation after step 0 that
@@ -156,6 +206,8 @@ def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
     there and the metrics say ``training/stopped_on_wall_budget = 1``.
     ``training/env_steps`` is the steps trained.
     """
+    used = training_devices(devices)
+    check_devices(config, len(used))
     ppo = importlib.import_module("brax.training.agents.ppo.train")
     networks = importlib.import_module("brax.training.agents.ppo.networks")
     spec = gym.spec(env.env_id)
@@ -195,7 +247,7 @@ def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
             _, params, metrics = ppo.train(  # the policy is rebuilt as load_policy builds it
                 environment=env, episode_length=spec.max_episode_steps,
                 network_factory=network_factory, seed=seed, progress_fn=progress_fn,
-                policy_params_fn=params_fn, **kwargs)
+                policy_params_fn=params_fn, max_devices_per_host=len(used), **kwargs)
             steps = int(latest["step"])  # Brax rounds num_timesteps up to whole epochs
         except _OutOfTime:
             stopped = True
@@ -208,6 +260,6 @@ def train_ppo(env: TaskBraxEnv, config: PPOConfig = PPOConfig(), seed: int = 0,
         reward=env.reward, features=env.features, input_size=env.observation_size)
     policy = policy_from_checkpoint(checkpoint, features=env.feature_map)
     out = {k: float(np.asarray(v)) for k, v in metrics.items()}
-    out.update({"training/env_steps": float(steps),
+    out.update({"training/env_steps": float(steps), "training/devices": float(len(used)),
                 "training/stopped_on_wall_budget": float(stopped)})
     return policy, out
