@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SB3Run", "seed_list", "spread", "sweep_seeds", "train_and_report"]
+__all__ = ["SWEEP_FILE", "SB3Run", "run_seed", "seed_list", "spread", "sweep_seeds",
+           "train_and_report"]
 
 SWEEP_FILE = "sweep.json"
 
