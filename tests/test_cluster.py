@@ -92,6 +92,21 @@ def when_episodes(path: Path, count: int, act: Any, timeout_s: float = 120) -> t
     return thread
 
 
+def when_workers(act: Any, timeout_s: float = 120) -> threading.Thread:
+    """A thread that calls ``act()`` once a worker of this job is alive."""
+    def watch() -> None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if live_workers():
+                act()
+                return
+            time.sleep(0.02)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
 def test_two_workers_give_the_sequential_episodes(two_workers, sequential, tmp_path):
     out = tmp_path / "ray"
     assert run([*COMPARE, "--out", str(out), "--ray", "--ray-workers", "2"]) == 0
@@ -118,7 +133,11 @@ def test_a_worker_killed_mid_sweep_loses_no_episode(two_workers, sequential, tmp
             ray.kill(ray.get_actor(names[0]))
             killed.append(names[0])
 
-    watcher = when_episodes(out / "episodes.json", 1, kill_one)
+    # As soon as the sweep's workers exist: each is then building its world and planner
+    # inside its first episode (seconds), so the kill lands under an episode however fast
+    # the machine. Waiting for a finished episode instead raced the sweep's end on a quiet
+    # machine.
+    watcher = when_workers(kill_one)
     assert run([*COMPARE, "--out", str(out), "--ray", "--ray-workers", "2"]) == 0
     watcher.join(timeout=5)
     assert killed, "no worker was killed"
