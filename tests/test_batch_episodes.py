@@ -375,3 +375,19 @@ def test_eval_batch_episodes_refuses_what_it_cannot_batch(tmp_path, capsys, extr
     code = eval_run([*EVAL, "--batch-episodes", "2", *extra, "--out", str(tmp_path / "x")])
     assert code == 2
     assert message in capsys.readouterr().err
+
+
+def test_batched_episodes_at_the_tasks_own_k_equal_separate_runs():
+    """At the task's own K and T (PointNav: 256 x 16), where the update's reductions are big
+    enough for XLA to split them: a batch must still use the lone planner's own compiled update
+    (one graph over all E rounded otherwise, 1e-8 in the returns)."""
+    make = world_maker(POINT_NAV)
+    world = make()
+    task = world.unwrapped.task
+    lone = PLANNERS["mppi"](task, engine="mujoco")
+    seeds = [0, 1, 2]
+    expected = [comparable(run_episode(world, lone, s)) for s in seeds]
+    batch = PLANNERS["mppi"](task, engine="mujoco", episodes=3)
+    assert [comparable(r) for r in run_episodes_batched(make, batch, seeds)] == expected
+    lone.close()
+    batch.close()

@@ -5,8 +5,8 @@ The engine (one with ``supports_groups``: mujoco) is built for E x K rollouts in
 group e (rows e K .. e K + K - 1) rolling out of episode e's state on its own copies of the V
 variants, with episode e's scene edits. Each episode has its own noise (drawn as a lone planner
 with its seed would: the config's seed, or ``reset(seed, episode=e)``'s), warm start and rule
-state; the update after the rollout runs the single-episode update for every episode in one
-jitted call, one device round trip for all of them (:meth:`EpisodeBatch._batched_update_fn`).
+state; after the rollout each episode's rows go through the lone planner's own jitted update
+(:meth:`EpisodeBatch._batched_update`), E calls of one compiled function.
 :meth:`EpisodeBatch.act_batch` (and ``predict`` with E rows) plans all E observations
 (E, obs_dim) at once; episode e's actions equal, bit for bit, those of a planner with
 ``episodes=1`` run on episode e alone (the mujoco engine is deterministic). ``act`` is for
@@ -16,7 +16,7 @@ plan). The mjx and warp engines plan one episode per call and refuse E > 1.
 
 from __future__ import annotations
 
-import functools
+import dataclasses
 import time
 import warnings
 from typing import Any, ClassVar
@@ -27,7 +27,6 @@ import numpy as np
 
 from mppi_gym.engines import Engine, State, Trajectory
 from mppi_gym.planners.formulas import perturb
-from mppi_gym.planners.jit import jit_update
 from mppi_gym.planners.plan import BatchDiagnostics, WarmStart
 from mppi_gym.planners.support import as_observation, handed_to_jax, no_finite_rollout
 from mppi_gym.settings import MPPIConfig
@@ -97,6 +96,9 @@ class EpisodeBatch:
                    noise: jax.Array, *, final: bool, next_iteration: int) -> dict[str, jax.Array]:
         raise NotImplementedError
 
+    def _jitted(self, final: bool, next_iteration: int) -> Any:
+        raise NotImplementedError
+
     def _init_batch(self) -> None:
         """The batched path's state: every episode's noise (E, K, T, nu), warm starts stacked
         (E, ...), which episodes start afresh at the next plan, their scenes and goals."""
@@ -106,7 +108,6 @@ class EpisodeBatch:
         self._fresh = np.ones(self.episodes, dtype=bool)
         self._scenes: list[np.ndarray | None] = [None] * self.episodes
         self._goals: tuple[np.ndarray, jax.Array] | None = None
-        self._batch_updates: dict[tuple[bool, int], Any] = {}
         self._splice: Any = None  # jitted: fresh warm starts spliced into the kept ones
         self._initial: Any = None  # jitted: every episode's first warm start
         self.last_batch: BatchDiagnostics | None = None
@@ -130,36 +131,35 @@ class EpisodeBatch:
             if self._batch_noise is not None:
                 self._batch_noise = jnp.stack([self._noise] * self.episodes)
 
-    def _batched_update_fn(self, traj: Trajectory, controls: jax.Array, goals: jax.Array,
-                           state: Any, noise: jax.Array, *, final: bool,
-                           next_iteration: int) -> dict[str, jax.Array]:
-        """:meth:`_update_fn` of each of the E episodes in one function: ``traj`` (E K, T, ...)
-        as the engine returned it, controls (E, K, T, nu), goals (E, goal_dim), the rule states
-        stacked (E, ...), noise (E, K, T, nu) -> the same outputs stacked with a leading E.
+    def _batched_update(self, final: bool, next_iteration: int, traj: Trajectory,
+                        controls: jax.Array, goals: jax.Array, state: Any,
+                        noise: jax.Array) -> dict[str, jax.Array]:
+        """:meth:`_update_fn` of each of the E episodes: ``traj`` (E K, T, ...) as the engine
+        returned it, controls (E, K, T, nu), goals (E, goal_dim), the rule states stacked
+        (E, ...), noise (E, K, T, nu) -> the same outputs stacked with a leading E.
 
-        E copies of the one-episode update side by side, not ``jax.vmap``: vmap turns
-        reductions such as MPPI's weighted sum into batched ones that XLA rounds otherwise
-        (1e-7 in the actions on CPU, which an episode amplifies), while each copy is the
-        graph a lone planner compiles: the tests find every episode's actions and plans equal
-        to a separate run's bit for bit (a diagnostic such as the ESS may differ in its last
-        bit where XLA fuses across the copies). Still one jitted call and one device round
-        trip for all E; compiling it takes about E times as long as the one-episode update
-        (once per planner)."""
-        e = self.episodes
-        grouped = jax.tree.map(lambda x: x.reshape(e, x.shape[0] // e, *x.shape[1:]), traj)
-        one = functools.partial(self._update_fn, final=final, next_iteration=next_iteration)
-        outs = [one(jax.tree.map(lambda x, i=i: x[i], grouped), controls[i], goals[i],
-                    jax.tree.map(lambda x, i=i: x[i], state), noise[i]) for i in range(e)]
+        Each episode's rows go through the very function a lone planner compiles (same
+        shapes, same executable), so its actions, plans and diagnostics equal a separate
+        run's bit for bit. One function over all E (``jax.vmap``, or E copies in one jit)
+        rounds otherwise: XLA fuses and splits the reductions of a bigger graph differently
+        (1e-8 in PointNav's returns at K 256), which episodes then carry. On the CPU, where
+        the batched path runs (the mujoco engine), E calls cost ~0.2 ms each."""
+        fn = self._jitted(final, next_iteration)
+        traj = handed_to_jax(traj)  # one cast; its row slices are contiguous
+        k = self.config.num_samples
+
+        def rows(x: Any, i: int) -> Any:
+            return None if x is None else x[i * k:(i + 1) * k]
+
+        outs = []
+        for i in range(self.episodes):
+            part = dataclasses.replace(
+                traj, qpos=rows(traj.qpos, i), qvel=rows(traj.qvel, i),
+                sensordata=rows(traj.sensordata, i), diverged=rows(traj.diverged, i),
+                rolled=rows(traj.rolled, i))
+            outs.append(fn(part, controls[i], goals[i],
+                           jax.tree.map(lambda x, i=i: x[i], state), noise[i]))
         return jax.tree.map(lambda *xs: jnp.stack(xs), *outs)
-
-    def _batched_jitted(self, final: bool, next_iteration: int) -> Any:
-        key = (final, next_iteration)
-        if key not in self._batch_updates:
-            fn = functools.partial(self._batched_update_fn, final=final,
-                                   next_iteration=next_iteration)
-            self._batch_updates[key] = jit_update(fn, self._device, pinned=self._pinned,
-                                                  command_buffers=self._command_buffers)
-        return self._batch_updates[key]
 
     def _initial_batch(self, noise: jax.Array) -> tuple[jax.Array, Any]:
         """Every episode's first warm start, stacked: (E, K, T, nu) controls and (E, ...) rule
@@ -254,20 +254,20 @@ class EpisodeBatch:
         state = State(np.stack([p.qpos for p in parts]), np.stack([p.qvel for p in parts]))
         current = self._batch_warm_start()
         noise = self._batch_noise
+        assert noise is not None  # E > 1 here: _init_batch stacked every episode's noise
 
         def rollout(controls: jax.Array) -> Trajectory:
             return self.engine.rollout(state, controls.reshape(e * k, t_h, nu))
 
         for i in range(self.iterations - 1):
             traj = rollout(current.controls)
-            out = self._batched_jitted(False, i + 1)(
-                handed_to_jax(traj), current.controls, self._goals[1], current.state,
-                noise)
+            out = self._batched_update(False, i + 1, traj, current.controls,
+                                       self._goals[1], current.state, noise)
             current = WarmStart(out["next_controls"], out["next_state"])
         traj = rollout(current.controls)
         mujoco_warnings: tuple[str, ...] = getattr(self.engine, "last_warnings", ())
-        out = self._batched_jitted(True, 0)(handed_to_jax(traj), current.controls,
-                                            self._goals[1], current.state, noise)
+        out = self._batched_update(True, 0, traj, current.controls, self._goals[1],
+                                   current.state, noise)
         # One transfer for all E: (E, nu + 7 + T nu) actions, scalars and plans.
         host = np.asarray(jax.device_get(out["host"]), dtype=np.float64)
         actions = host[:, :nu].copy()
