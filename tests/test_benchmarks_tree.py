@@ -117,8 +117,10 @@ def _in_benchmarks(root: Path, path: str, bases: set[str]) -> bool:
     other paths (``scripts/x.py``, an output a command would write elsewhere) are not
     benchmarks files."""
     first = path.split("/")[0]
-    return any((b + first).startswith("benchmarks") and (root / (b + first)).is_dir()
-               for b in bases)
+    # ``../shared/paper/...`` (the paper, beside the checkout) is not a benchmarks file, and
+    # whether it exists depends on where the clone sits.
+    return first != ".." and any(
+        (b + first).startswith("benchmarks") and (root / (b + first)).is_dir() for b in bases)
 
 
 @pytest.fixture(scope="module")
