@@ -108,16 +108,14 @@ def add_shared_arguments(parser: argparse.ArgumentParser, shared: Shared = ALL) 
                                 "risk (risk-aware MPPI over the randomized variants), or one "
                                 "of your own: MODULE:CLASS or FILE.py:CLASS, a "
                                 "SamplingPlanner subclass")
-    if shared.planner_settings == "plain":
+    if shared.planner_settings in ("plain", "qualified"):
+        plain = shared.planner_settings == "plain"
         group.add_argument("--planner-setting", action="append", default=[],
-                           metavar="KEY=VALUE",
-                           help="a field of the planner's settings, e.g. elite_fraction=0.2 "
-                                "for cem (see mppi_gym.planners)")
-    elif shared.planner_settings == "qualified":
-        group.add_argument("--planner-setting", action="append", default=[],
-                           metavar="PLANNER.KEY=VALUE",
-                           help="a field of one planner agent's settings, e.g. "
-                                "cem.elite_fraction=0.2 (see mppi_gym.planners)")
+                           metavar="KEY=VALUE" if plain else "PLANNER.KEY=VALUE",
+                           help=("a field of the planner's settings, e.g. elite_fraction=0.2 "
+                                 "for cem" if plain else "a field of one planner agent's "
+                                 "settings, e.g. cem.elite_fraction=0.2")
+                           + " (see mppi_gym.planners)")
     elif shared.planner_settings:
         raise ValueError(f"planner_settings is 'plain', 'qualified' or '', not "
                          f"{shared.planner_settings!r}")

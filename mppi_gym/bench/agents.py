@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -21,7 +20,7 @@ import numpy as np
 import mppi_gym
 from mppi_gym.bench.rollouts import RunOptions
 from mppi_gym.bench.tables import agent_line
-from mppi_gym.bench.timing import memory_probe, stats_ms, timed
+from mppi_gym.bench.timing import close_row, memory_probe, stats_ms, timed
 from mppi_gym.bench.variants import EngineVariant, as_engine_input, block
 from mppi_gym.engines import State
 from mppi_gym.reports.report import IncrementalReport
@@ -74,6 +73,7 @@ def bench_agent(env_id: str, variant: EngineVariant, k: int, options: RunOptions
                            "K": k}
     agent = None
     env = None
+    failure: Exception | None = None
     try:
         from mppi_gym.envs.builder import build_planner
 
@@ -118,11 +118,7 @@ def bench_agent(env_id: str, variant: EngineVariant, k: int, options: RunOptions
         row["act_over_rollout"] = row["act_median_ms"] / row["rollout_median_ms"]
         row["act_hz"] = 1e3 / row["act_median_ms"]
     except Exception as err:  # one failing agent must not cost the other measurements
-        row["error"] = f"{type(err).__name__}: {err}"
-        row["traceback"] = traceback.format_exc(limit=6)
+        failure = err
     finally:
-        if agent is not None:
-            agent.close()
-        if env is not None:
-            env.close()
+        close_row(row, failure, agent, env)
     return row

@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ import numpy as np
 
 import mppi_gym
 from mppi_gym.bench.agents import agent_config
+from mppi_gym.bench.timing import close_row
 from mppi_gym.bench.variants import EngineVariant, as_engine_input, block
 from mppi_gym.engines import State
 
@@ -185,6 +185,7 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
     row: dict[str, Any] = {"env_id": env_id, "engine": variant.engine, "variant": variant.label,
                            "K": k}
     agent = env = None
+    failure: Exception | None = None
     try:
         from mppi_gym.agents import MPPIAgent
 
@@ -265,13 +266,9 @@ def latency_row(env_id: str, variant: EngineVariant, k: int, budget: TimingBudge
             row["rollout_over_floor"] = row["rollout"]["median_ms"] / row["floor"]["median_ms"]
         row["act_hz"] = 1e3 / row["act"]["median_ms"]
     except Exception as err:  # one failing row must not cost the others
-        row["error"] = f"{type(err).__name__}: {err}"
-        row["traceback"] = traceback.format_exc(limit=6)
+        failure = err
     finally:
-        if agent is not None:
-            agent.close()
-        if env is not None:
-            env.close()
+        close_row(row, failure, agent, env)
     return row
 
 

@@ -10,6 +10,7 @@ import contextlib
 import importlib.util
 import os
 import time
+import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -108,3 +109,15 @@ def memory_probe(row: dict[str, Any]) -> Iterator[None]:
         if warp1 is not None and warp0 is not None:
             mem["warp_device_delta_bytes"] = warp1 - warp0
         row["memory"] = mem
+
+
+def close_row(row: dict[str, Any], err: BaseException | None, *things: Any) -> None:
+    """The end of one measured row: ``err`` (the exception that stopped it, if any) goes into
+    the row as ``error`` and ``traceback`` (one failing row must not cost the others), then
+    every one of ``things`` that was built (not None) is closed."""
+    if err is not None:
+        row["error"] = f"{type(err).__name__}: {err}"
+        row["traceback"] = "".join(traceback.format_exception(err, limit=6))
+    for thing in things:
+        if thing is not None:
+            thing.close()

@@ -40,6 +40,7 @@ from mppi_gym.planners.plan import PlanDiagnostics, WarmStart
 from mppi_gym.planners.sampling import sample_noise
 from mppi_gym.planners.support import (
     as_observation,
+    checked_observation,
     handed_to_jax,
     mark,
     no_finite_rollout,
@@ -263,19 +264,7 @@ class SamplingPlanner(EpisodeBatch):
         return self._updates[key]
 
     def _check_obs(self, obs: Any) -> np.ndarray:
-        obs = as_observation(obs)
-        expected = (self.task.obs_dim,)
-        if obs.shape != expected:
-            raise ValueError(
-                f"observation has shape {obs.shape}, expected {expected} for task "
-                f"{type(self.task).__name__}; pass the env's observation unchanged "
-                "(use predict() for a batch)"
-            )
-        if not np.all(np.isfinite(obs)):
-            bad = np.flatnonzero(~np.isfinite(obs)).tolist()
-            raise ValueError(f"observation holds NaN or inf at indices {bad}: the state estimate "
-                             "is broken; reset the environment or fix the sensor pipeline")
-        return obs
+        return checked_observation(obs, self.task.obs_dim, type(self.task).__name__)
 
     def _check_open(self) -> None:
         if self._closed:

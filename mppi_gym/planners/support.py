@@ -14,7 +14,7 @@ import numpy as np
 
 from mppi_gym.engines import Trajectory
 
-__all__ = ["as_observation", "handed_to_jax", "mark", "no_finite_rollout"]
+__all__ = ["as_observation", "checked_observation", "handed_to_jax", "mark", "no_finite_rollout"]
 
 
 def as_observation(obs: Any) -> np.ndarray:
@@ -61,3 +61,18 @@ def handed_to_jax(traj: Trajectory) -> Trajectory:
 
     return dataclasses.replace(traj, qpos=cast(traj.qpos), qvel=cast(traj.qvel),
                                sensordata=cast(traj.sensordata))
+
+
+def checked_observation(obs: Any, obs_dim: int, task_name: str) -> np.ndarray:
+    """One observation (obs_dim,) as a float64 array; a wrong shape or a NaN / inf entry is
+    refused by name (the planner's input check)."""
+    obs = as_observation(obs)
+    if obs.shape != (obs_dim,):
+        raise ValueError(
+            f"observation has shape {obs.shape}, expected {(obs_dim,)} for task {task_name}; "
+            "pass the env's observation unchanged (use predict() for a batch)")
+    if not np.all(np.isfinite(obs)):
+        bad = np.flatnonzero(~np.isfinite(obs)).tolist()
+        raise ValueError(f"observation holds NaN or inf at indices {bad}: the state estimate "
+                         "is broken; reset the environment or fix the sensor pipeline")
+    return obs
