@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -172,9 +174,15 @@ def run_episodes_batched(
     env_kwargs: dict[str, Any] | None = None,
     progress: Callable[[int, EpisodeResult], None] | None = None,
     recorders: Sequence[StepRecorder] | None = None,
+    step_threads: int | None = None,
 ) -> list[EpisodeResult]:
     """Episodes of ``seeds`` on E = ``policy.episodes`` worlds stepped in lockstep, all E
     planned in one ``policy.act_batch`` call per step.
+
+    The E worlds' ``step`` calls run on ``step_threads`` threads (default: min(E, CPU cores);
+    MuJoCo releases the GIL while it steps, and the worlds are independent, so the results are
+    the same on any number): on a GPU, where one call plans all E, stepping E MuJoCo C worlds
+    one after the other took most of each lockstep's time (PandaPush, E 8: ~24 of 35 ms).
 
     Each world runs its episodes one after the other, as :func:`run_episode` does: reset with
     the seed, ``policy.reset(episode=e)``, act and step until terminated or truncated. A world
@@ -220,7 +228,12 @@ def run_episodes_batched(
     try:
         for _ in range(count):
             worlds.append(make())
-        return _lockstep(worlds, policy, seeds, progress, recorders)
+        threads = min(count, os.cpu_count() or 1) if step_threads is None else step_threads
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"step_threads must be an int >= 1 (threads stepping the worlds), "
+                             f"got {step_threads!r}")
+        with ThreadPoolExecutor(threads) as pool:
+            return _lockstep(worlds, policy, seeds, progress, recorders, pool)
     finally:
         for world in worlds:
             world.close()
@@ -240,7 +253,8 @@ class _Running:
 
 def _lockstep(worlds: Sequence[gym.Env], policy: BatchPolicy, seeds: list[int],
               progress: Callable[[int, EpisodeResult], None] | None,
-              recorders: Sequence[StepRecorder] | None) -> list[EpisodeResult]:
+              recorders: Sequence[StepRecorder] | None,
+              pool: ThreadPoolExecutor) -> list[EpisodeResult]:
     queue = list(enumerate(seeds))
     running: list[_Running | None] = [None] * len(worlds)
     obs: list[np.ndarray] = [np.empty(0)] * len(worlds)
@@ -263,15 +277,21 @@ def _lockstep(worlds: Sequence[gym.Env], policy: BatchPolicy, seeds: list[int],
             first = running[0]
             assert first is not None  # seeds is not empty: world 0 has started
             obs[e] = first.first_obs
+    def worlds_step(e: int, action: np.ndarray) -> Any:
+        return worlds[e].step(action)
+
     while any(r is not None for r in running):
         began = time.perf_counter()
         actions = policy.act_batch(np.stack(obs))
         elapsed = time.perf_counter() - began
+        active = [e for e, episode in enumerate(running) if episode is not None]
+        stepped = dict(zip(active, pool.map(worlds_step, active, [actions[e] for e in active]),
+                           strict=True))
         for e, episode in enumerate(running):
             if episode is None:
                 continue
             episode.times.append(elapsed)
-            new, reward, terminated, truncated, info = worlds[e].step(actions[e])
+            new, reward, terminated, truncated, info = stepped[e]
             episode.total += float(reward)
             episode.steps += 1
             obs[e] = new

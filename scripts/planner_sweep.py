@@ -6,6 +6,8 @@ then benchmarks/planners/RESULTS.md; resumable: a cell whose report is complete 
     python scripts/planner_sweep.py --tasks PointNav --planners mppi,ps
     python scripts/planner_sweep.py --report               # only rewrite RESULTS.md
     python scripts/planner_sweep.py --dry-run              # print the eval commands
+    python scripts/planner_sweep.py --tasks PandaPush --engine warp --samples 1024 \
+        --out benchmarks/planners/device                   # the device's cells
 
 Each cell is one ``mppi-gym eval`` in a process of its own; see
 :mod:`mppi_gym.evaluate.planner_table` for the cells and the table.
@@ -42,6 +44,12 @@ def main(argv: list[str] | None = None) -> int:
                              "default: all")
     parser.add_argument("--seed", type=int, default=FIRST_SEED)
     parser.add_argument("--episodes", type=int, default=NUM_SEEDS)
+    parser.add_argument("--engine", default=None,
+                        help="the engine of every cell (default mujoco; the device sweep: warp)")
+    parser.add_argument("--samples", type=int, default=None,
+                        help="K of every cell (default: each task's own)")
+    parser.add_argument("--batch-episodes", type=int, default=1, metavar="E",
+                        help="episodes per engine call (eval --batch-episodes)")
     parser.add_argument("--report", action="store_true", help="only rewrite RESULTS.md")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run none")
     args = parser.parse_args(argv)
@@ -57,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"unknown tasks {missing}; choose from "
                          f"{', '.join(c.key for c in cells)}")
         cells = [c for c in cells if c.key in keys]
+    extra = ([] if args.engine is None else ["--engine", args.engine]) + (
+        [] if args.samples is None else ["--samples", str(args.samples)]) + (
+        [] if args.batch_episodes == 1 else ["--batch-episodes", str(args.batch_episodes)])
     command = "python scripts/planner_sweep.py " + shlex.join(sys.argv[1:] if argv is None
                                                               else argv)
     if args.dry_run:
@@ -64,11 +75,11 @@ def main(argv: list[str] | None = None) -> int:
             for planner in cell.planners:
                 out = run_dir(args.out, cell, planner)
                 print("mppi-gym " + shlex.join(eval_argv(cell, planner, out, seed=args.seed,
-                                                         episodes=args.episodes)))
+                                                         episodes=args.episodes, extra=extra)))
         return 0
     failed = []
     if not args.report:
-        made = run_sweep(args.out, cells, seed=args.seed, episodes=args.episodes,
+        made = run_sweep(args.out, cells, seed=args.seed, episodes=args.episodes, extra=extra,
                          log=lambda line: print(line, file=sys.stderr, flush=True))
         failed = [f"{cell.key} {planner}" for cell, planner, code in made if code != 0]
     path = write_results(args.out, sweep_cells(tuple(planners)), command.strip())

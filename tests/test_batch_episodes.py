@@ -116,8 +116,39 @@ def test_engines_without_groups_are_refused_by_name():
     task = mppi_gym.make_task(POINT_NAV)
     with pytest.raises(ValueError, match="episodes=2: the 'mjx' engine plans one episode"):
         PLANNERS["mppi"](task, engine="mjx", episodes=2)
-    with pytest.raises(ValueError, match="episodes=2: the 'warp' engine plans one episode"):
-        PLANNERS["mppi"](task, engine="warp", episodes=2)
+
+
+def test_warp_plans_each_episode_as_a_lone_warp_planner_does():
+    """Two PointNav worlds (their own obstacles) planned in one MuJoCo Warp graph, on Warp's
+    CPU device, through the vmapped update: each episode's actions and costs match a lone
+    warp planner's on its seed to float32 rounding (warp is not bit-deterministic)."""
+    pytest.importorskip("mujoco_warp")
+    from mppi_gym.settings import WarpSettings
+
+    seeds = (0, 1)
+    worlds = [gym.make(POINT_NAV) for _ in seeds]
+    task = worlds[0].unwrapped.task
+    mppi = dataclasses.replace(task.mppi, num_samples=K, horizon=T)
+    cpu = WarpSettings(device="cpu")
+    batch = PLANNERS["mppi"](task, mppi, engine="warp", settings=cpu, episodes=2)
+    assert not batch.engine.deterministic and batch.engine.groups == 2
+    obs = np.stack([w.reset(seed=s)[0] for w, s in zip(worlds, seeds, strict=True)])
+    assert not np.array_equal(task.split_obs(obs[0]).scene, task.split_obs(obs[1]).scene)
+    actions = [batch.act_batch(obs), batch.act_batch(obs)]
+    for e in range(2):
+        lone = PLANNERS["mppi"](task, mppi, engine="warp", settings=cpu)
+        for step in range(2):
+            np.testing.assert_allclose(actions[step][e], lone.act(obs[e]), rtol=0, atol=1e-4,
+                                       err_msg=f"episode {e}, step {step}")
+        np.testing.assert_allclose(np.asarray(batch.last_batch[e].costs),
+                                   np.asarray(lone.last.costs), rtol=1e-4)
+        lone.close()
+    # The two episodes planned among their own obstacles: their costs differ.
+    assert not np.allclose(np.asarray(batch.last_batch[0].costs),
+                           np.asarray(batch.last_batch[1].costs))
+    batch.close()
+    for w in worlds:
+        w.close()
 
 
 # --------------------------------------------------------------------------- the planner
@@ -268,10 +299,11 @@ def test_predict_of_one_episode_planner_still_loops_over_rows():
 # --------------------------------------------------------------------------- evaluation
 
 
-@pytest.mark.parametrize("env_id, episodes", [(POINT_NAV, 2), (PANDA_PUSH, 3)])
-def test_batched_episodes_equal_separate_runs_of_the_same_seeds(env_id, episodes):
+@pytest.mark.parametrize("env_id, episodes, threads", [(POINT_NAV, 2, 1), (PANDA_PUSH, 3, 3)])
+def test_batched_episodes_equal_separate_runs_of_the_same_seeds(env_id, episodes, threads):
     """E worlds in lockstep, episodes of different lengths (a world that ends takes the next
-    seed, the last ones idle): every seed's result is the one run_episode gives it."""
+    seed, the last ones idle), stepped on one thread or one per world: every seed's result is
+    the one run_episode gives it."""
     seeds = [3, 4, 5, 6, 8]
     make = world_maker(env_id)
     world = make()
@@ -281,7 +313,7 @@ def test_batched_episodes_equal_separate_runs_of_the_same_seeds(env_id, episodes
     assert len(set(lengths)) > 1  # the episodes end at different steps
     batch = planner(world, episodes=episodes)
     order = []
-    results = run_episodes_batched(make, batch, seeds,
+    results = run_episodes_batched(make, batch, seeds, step_threads=threads,
                                    progress=lambda i, r: order.append((i, r.seed)))
     assert [comparable(r) for r in results] == expected
     assert order == list(enumerate(seeds))  # reported in seed order
@@ -323,6 +355,8 @@ def test_batched_runs_refuse_what_they_cannot_run():
         run_episodes_batched(POINT_NAV, batch, [0], recorders=[object()])
     with pytest.raises(TypeError, match="plans several episodes in one call"):
         run_episodes_batched(POINT_NAV, object(), [0])
+    with pytest.raises(ValueError, match=r"step_threads must be an int >= 1.*got 0"):
+        run_episodes_batched(POINT_NAV, batch, [0], step_threads=0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(run_episodes_batched(POINT_NAV, batch, [0],

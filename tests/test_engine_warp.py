@@ -30,6 +30,7 @@ pytest.importorskip("mujoco_warp")
 
 import mppi_gym
 from mppi_gym.engines import State, Trajectory, make_engine
+from mppi_gym.engines.mujoco import MujocoEngine
 from mppi_gym.engines.warp import (
     BufferUsage,
     WarpEngine,
@@ -213,6 +214,45 @@ def test_jax_controls_and_set_fields(engines):
         _assert_matches(traj, reference.rollout(state, controls), warp_engine.layout)
         assert np.abs(np.asarray(traj.qpos) - before).max() > 1e-2, "moving the wall did nothing"
         assert model.geom_pos[wall][0] == pytest.approx(0.3), "the caller's model was edited"
+    finally:
+        warp_engine.close()
+        reference.close()
+
+
+def test_groups_roll_out_their_own_states_variants_and_scenes():
+    """Two groups (episodes planned together) of K worlds each: every group rolls out of its own
+    state on its own copies of the two variants, group 1 with its wall moved, and matches the
+    mujoco engine's groups (which equal lone engines exactly, tests/test_batch_episodes.py)."""
+    variants = _variants()
+    wall = mujoco.mj_name2id(variants[0], mujoco.mjtObj.mjOBJ_GEOM, "wall")
+    moved = {"geom_pos": (np.array([wall]), np.array([[0.36, 0.0, 0.1]]))}
+    starts = [_start(variants[0]), _start(variants[0])]
+    starts[1].qpos[0] = 0.05  # group 1's pusher starts 5 cm ahead
+    state = State(np.stack([s.qpos for s in starts]), np.stack([s.qvel for s in starts]))
+    controls = np.concatenate([_controls(), _controls()[::-1]])  # (2 K, T, nu)
+    warp_engine = WarpEngine(variants, 2 * K, T, SUBSTEPS, CPU, groups=2)
+    reference = MujocoEngine([m.__copy__() for m in variants], 2 * K, T, SUBSTEPS,
+                             MujocoSettings(nthread=1), groups=2)
+    try:
+        shared = warp_engine.rollout(state, controls)
+        shared_qpos = np.asarray(shared.qpos).copy()
+        _assert_matches(shared, reference.rollout(state, controls), warp_engine.layout)
+        warp_engine.set_group_fields(1, moved)  # a static geom: its pose is per world
+        reference.set_group_fields(1, moved)
+        traj = warp_engine.rollout(state, controls)
+        _assert_matches(traj, reference.rollout(state, controls), warp_engine.layout)
+        qpos = np.asarray(traj.qpos)
+        np.testing.assert_array_equal(qpos[:K], shared_qpos[:K])  # group 0 kept its wall
+        assert np.abs(qpos[K:] - shared_qpos[K:]).max() > 1e-2, "group 1's wall did not move"
+        # Within a group, world k still uses variant k mod V (rows 0 and 1: same controls).
+        ball = np.asarray(traj.sensor("ball_pos"))
+        assert np.abs(ball[K] - ball[K + 1]).max() > 1e-2
+        assert variants[0].geom_pos[wall][0] == pytest.approx(0.3), "the caller's model moved"
+        with pytest.raises(ValueError, match=r"group must be an int in 0..1, got 2"):
+            warp_engine.set_group_fields(2, moved)
+        with pytest.raises(ValueError, match=r"or, one per group, \(2, "):
+            warp_engine.rollout(State(np.zeros((3, variants[0].nq)),
+                                      np.zeros((3, variants[0].nv))), controls)
     finally:
         warp_engine.close()
         reference.close()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import mppi_gym
 from mppi_gym.cli import main
 from mppi_gym.envs import TASKS
 from mppi_gym.evaluate.planner_table import (
@@ -27,21 +28,33 @@ TINY = ["--samples", "16", "--horizon", "4", "--env-kwarg", "max_episode_steps=5
 
 def test_the_sweep_covers_every_task_and_planner_and_the_risk_variants():
     cells = sweep_cells()
-    assert {c.env_id for c in cells if c.planners == tuple(PLANNERS)} == {t.id for t in TASKS}
+    assert {c.env_id for c in cells if c.planners[:len(PLANNERS)] == tuple(PLANNERS)} == {
+        t.id for t in TASKS}
     risk = {c.key: c for c in cells if c.risk}
     assert set(risk) == {"PandaPushObjects_E", "OmniPushBox_B", "MobilePickPlace"}
-    assert risk["PandaPushObjects_E"].planners == ("mppi", "risk")
+    assert risk["PandaPushObjects_E"].planners == ("mppi", "risk", "risk-kv")
+    assert risk["MobilePickPlace"].planners == (*PLANNERS, "risk-kv")
     argv = eval_argv(risk["OmniPushBox_B"], "risk", Path("out"))
     assert argv[:10] == ["eval", "mppi_gym/OmniPushBox-v0", "--agent", "risk", "--engine",
                          "mujoco", "--episodes", "10", "--seed", str(FIRST_SEED)]
     # The task's K 300 is no multiple of its 8 variants: risk-aware MPPI gets 38 x 8.
     assert "start=B" in argv and "--no-plots" in argv and argv[12:14] == ["--samples", "304"]
     assert "--samples" not in eval_argv(risk["OmniPushBox_B"], "mppi", Path("out"))
+    # At MPPI's number of sequences: K x V rollouts, of the sweep's K where it sets one.
+    equal = eval_argv(risk["OmniPushBox_B"], "risk-kv", Path("out"))
+    assert equal[2:4] == ["--agent", "risk"] and equal[12:14] == ["--samples", "2400"]
+    device = eval_argv(risk["OmniPushBox_B"], "risk-kv", Path("out"),
+                       extra=["--engine", "warp", "--samples", "1024"])
+    assert device[4:6] == ["--engine", "warp"] and device.count("--engine") == 1
+    assert device.count("--samples") == 1 and device[12:14] == ["--samples", "8192"]
+    plain = eval_argv(risk["OmniPushBox_B"], "mppi", Path("out"),
+                      extra=["--engine", "warp", "--samples", "1024"])
+    assert plain[4:6] == ["--engine", "warp"] and plain[-6:-4] == ["--samples", "1024"]
 
 
 def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):
     # One PointNav cell, MPPI against risk-aware MPPI, one short episode each at a small K.
-    cell = Cell("PointNav", "mppi_gym/PointNav-v0", {}, ("mppi", "risk"), risk=True)
+    cell = Cell("PointNav", "mppi_gym/PointNav-v0", {}, ("mppi", "risk", "risk-kv"), risk=True)
     ran: list[list[str]] = []
 
     def run(argv):
@@ -49,27 +62,29 @@ def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):
         return main(list(argv))
 
     made = run_sweep(tmp_path, [cell], episodes=1, extra=TINY, run=run, log=lambda _: None)
-    assert [(p, code) for _, p, code in made] == [("mppi", 0), ("risk", 0)]
+    assert [(p, code) for _, p, code in made] == [("mppi", 0), ("risk", 0), ("risk-kv", 0)]
     assert run_sweep(tmp_path, [cell], episodes=1, extra=TINY, run=run,
                      log=lambda _: None) == []  # both complete: nothing runs again
     report = run_dir(tmp_path, cell, "mppi") / "episodes.json"
     assert not is_done(report, eval_argv(cell, "mppi", report.parent, episodes=1))  # other K
-    assert len(ran) == 2
+    assert len(ran) == 3
 
     other = Cell("PandaReach", "mppi_gym/PandaReach-v0", {}, ("mppi", "risk"))
     text = write_results(tmp_path, [cell, other], "the test").read_text()
     cells, failures = [], []
-    for planner in ("mppi", "risk"):
+    variants = mppi_gym.make_task(cell.env_id).mppi.num_variants
+    for planner, k in (("mppi", 16), ("risk", 16), ("risk-kv", 16 * variants)):
         doc = json.loads((run_dir(tmp_path, cell, planner) / "episodes.json").read_text())
         (agent,) = doc["agents"]
         (episode,) = doc["episodes"]
-        assert episode["seed"] == FIRST_SEED and agent["settings"]["config"]["num_samples"] == 16
+        assert episode["seed"] == FIRST_SEED and agent["settings"]["config"]["num_samples"] == k
         won = int(episode["is_success"])
         tts = f"{episode['time_to_success']:.2f} s" if won else "-"
         act = f"{agent['summary']['act_ms']['p50']:.1f} ms"
-        cells.append(f"{won}/1, {tts}, {act}")
-        failures.append(f"| PointNav | {planner} | {won}/1 | {1 - won}/1 ({100 * (1 - won)} %) "
-                        f"| {tts} | {act} |")
+        if planner != "risk-kv":
+            cells.append(f"{won}/1, {tts}, {act}")
+        failures.append(f"| PointNav | {planner} | {k} | {won}/1 | {1 - won}/1 "
+                        f"({100 * (1 - won)} %) | {tts} | {act} |")
     lines = text.splitlines()
     assert f"| PointNav | {cells[0]} | {cells[1]} |" in lines
     assert "| PandaReach | not run | not run |" in lines

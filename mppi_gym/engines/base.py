@@ -119,6 +119,9 @@ class Engine(abc.ABC):
     # Whether the engine rolls out several row groups (episodes) of their own states and model
     # copies in one call (``groups`` > 1).
     supports_groups: ClassVar[bool] = False
+    # Whether the same state, controls and model give the same trajectory bit for bit, run
+    # after run (MuJoCo C does; MuJoCo Warp's contact pool fills in atomic order).
+    deterministic: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -148,8 +151,8 @@ class Engine(abc.ABC):
             raise ValueError(f"groups must be an int >= 1, got {groups!r}")
         if groups > 1 and not self.supports_groups:
             raise ValueError(f"the {self.name!r} engine rolls out one group (one episode) per "
-                             f"call, got groups={groups}; use the 'mujoco' engine to plan "
-                             "several episodes in one call")
+                             f"call, got groups={groups}; use the 'mujoco' or 'warp' engine to "
+                             "plan several episodes in one call")
         if num_samples % groups:
             raise ValueError(f"num_samples={num_samples} is not a multiple of groups={groups}: "
                              "every group has the same number of rows")
@@ -203,6 +206,15 @@ class Engine(abc.ABC):
     def check_inputs(self, state: State, controls: Array) -> None:
         """Refuse a state that is neither one (qpos (nq,), qvel (nv,)) nor one per group
         ((G, nq), (G, nv)), or controls that are not (K, T, nu)."""
+        self.check_state(state)
+        expected = (self.num_samples, self.horizon, self.model.nu)
+        if tuple(np.shape(controls)) != expected:
+            raise ValueError(f"controls must have shape (K, T, nu) = {expected}, "
+                             f"got {tuple(np.shape(controls))}")
+
+    def check_state(self, state: State) -> None:
+        """Refuse a state that is neither one (qpos (nq,), qvel (nv,)) nor one per group
+        ((G, nq), (G, nv))."""
         m = self.model
         shapes = (np.shape(state.qpos), np.shape(state.qvel))
         if shapes != ((m.nq,), (m.nv,)) and shapes != ((self.groups, m.nq),
@@ -213,10 +225,6 @@ class Engine(abc.ABC):
                 f"state must have qpos ({m.nq},) and qvel ({m.nv},){per_group}, got "
                 f"{shapes[0]} and {shapes[1]}"
             )
-        expected = (self.num_samples, self.horizon, m.nu)
-        if tuple(np.shape(controls)) != expected:
-            raise ValueError(f"controls must have shape (K, T, nu) = {expected}, "
-                             f"got {tuple(np.shape(controls))}")
 
     @abc.abstractmethod
     def rollout(self, state: State, controls: Array) -> Trajectory:
@@ -235,12 +243,16 @@ class Engine(abc.ABC):
         """Apply model-field edits to group ``group``'s copies of the variants only (a scene
         that differs between the episodes planned together). With one group: :meth:`set_fields`.
         """
-        if isinstance(group, bool) or not isinstance(group, int | np.integer) or not (
-                0 <= group < self.groups):
-            raise ValueError(f"group must be an int in 0..{self.groups - 1}, got {group!r}")
+        self.check_group(group)
         if self.groups > 1:  # an engine with supports_groups overrides this method
             raise NotImplementedError(f"the {self.name!r} engine cannot edit one group")
         self.set_fields(edits)
+
+    def check_group(self, group: Any) -> None:
+        """Refuse ``group`` unless it is an int in 0..G-1."""
+        if isinstance(group, bool) or not isinstance(group, int | np.integer) or not (
+                0 <= group < self.groups):
+            raise ValueError(f"group must be an int in 0..{self.groups - 1}, got {group!r}")
 
     def close(self) -> None:  # noqa: B027 - optional hook, most engines hold nothing to free
         """Release threads or device memory; the engine is unusable afterwards."""

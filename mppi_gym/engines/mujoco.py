@@ -291,9 +291,7 @@ class MujocoEngine(Engine):
                 apply_edits(m, edits)
 
     def set_group_fields(self, group: int, edits: FieldEdits) -> None:
-        if isinstance(group, bool) or not isinstance(group, int | np.integer) or not (
-                0 <= group < self.groups):
-            raise ValueError(f"group must be an int in 0..{self.groups - 1}, got {group!r}")
+        self.check_group(group)
         for m in self._group_models[group]:
             apply_edits(m, edits)
 

@@ -18,8 +18,8 @@ def add_batch_argument(p: argparse.ArgumentParser) -> None:
     """``--batch-episodes E`` (default 1)."""
     p.add_argument("--batch-episodes", type=positive_int, default=1, metavar="E",
                    help="a sampling planner plans E episodes (E worlds in lockstep) in one "
-                        "engine call per step (engine mujoco); each seed's result as with 1 "
-                        "(default 1)")
+                        "engine call per step (engines mujoco and warp); on mujoco each seed's "
+                        "result as with 1 (default 1)")
 
 
 def check_batch_options(args: argparse.Namespace, ray: bool) -> None:

@@ -16,7 +16,12 @@ command (so a stopped sweep resumes where it stopped), one process per cell; the
 - planner x task: successes n/N, median time to success over the successes, act median;
 - risk-aware MPPI against MPPI on the tasks whose variants differ most from one another
   (PandaPushObjects with object E, the T shape; OmniPushBox from start B; MobilePickPlace),
-  with the failure rate.
+  with the failure rate: risk-aware MPPI at MPPI's K (K / V sequences) and at MPPI's number
+  of sequences (``risk-kv``: K x V rollouts, each of the K sequences on all V variants).
+
+``extra`` options (``scripts/planner_sweep.py --engine warp --samples 1024``, the device
+sweep) are appended to every cell's command, and the table says which engine, K and machine
+each report ran on.
 
 Seeds 9000-9009: no run, tuning or paper row before this sweep used them (benchmarks/NOTES.md,
 ``mppi_gym.paper.rows``), so no planner's defaults were chosen on them.
@@ -79,19 +84,28 @@ RISK_VARIANTS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
 )
 
 
+# Risk-aware MPPI at MPPI's number of sequences: K x V rollouts (a planner of the risk cells
+# only; its command is ``--agent risk --samples K V``).
+RISK_EQUAL_SEQUENCES = "risk-kv"
+
+
 def sweep_cells(planners: Sequence[str] = tuple(PLANNERS)) -> list[Cell]:
     """Every registered task with its default options and every planner of ``planners``, then
-    the risk variants with MPPI and risk-aware MPPI (a variant that is a task's default cell,
-    MobilePickPlace, is that cell, marked ``risk``)."""
+    the risk variants with MPPI, risk-aware MPPI and (with ``risk``) :data:`RISK_EQUAL_SEQUENCES`
+    (a variant that is a task's default cell, MobilePickPlace, is that cell, marked ``risk``,
+    with ``risk-kv`` added)."""
     cells = []
     risk_keys = {key for key, _, _ in RISK_VARIANTS}
+    equal = (RISK_EQUAL_SEQUENCES,) if "risk" in planners else ()
     for spec in TASKS:
         key = _short(spec.id)
-        cells.append(Cell(key, spec.id, {}, tuple(planners), risk=key in risk_keys))
-    pair = tuple(p for p in ("mppi", "risk") if p in planners)
+        risky = key in risk_keys
+        cells.append(Cell(key, spec.id, {}, tuple(planners) + (equal if risky else ()),
+                          risk=risky))
+    trio = tuple(p for p in ("mppi", "risk") if p in planners) + equal
     for key, env_id, kwargs in RISK_VARIANTS:
-        if key not in {c.key for c in cells} and pair:
-            cells.append(Cell(key, env_id, dict(kwargs), pair, risk=True))
+        if key not in {c.key for c in cells} and trio:
+            cells.append(Cell(key, env_id, dict(kwargs), trio, risk=True))
     return cells
 
 
@@ -104,25 +118,67 @@ def eval_argv(cell: Cell, planner: str, out: Path, *, seed: int = FIRST_SEED,
               episodes: int = NUM_SEEDS, extra: Sequence[str] = ()) -> list[str]:
     """The ``mppi-gym eval`` arguments of one cell (``extra``: more options, e.g. a smaller K
     for a smoke run; they are part of the command a finished run is matched by)."""
-    argv = ["eval", cell.env_id, "--agent", planner, "--engine", "mujoco", "--episodes",
+    agent = "risk" if planner == RISK_EQUAL_SEQUENCES else planner
+    engine = "mujoco"
+    for i, arg in enumerate(extra[:-1]):
+        if arg == "--engine":  # the sweep's engine instead of mujoco
+            engine = extra[i + 1]
+    extra = _without(extra, "--engine")
+    argv = ["eval", cell.env_id, "--agent", agent, "--engine", engine, "--episodes",
             str(episodes), "--seed", str(seed)]
     for key, value in cell.env_kwargs.items():
         argv += ["--env-kwarg", f"{key}={_literal(value)}"]
     if planner == "risk":  # before extra: an explicit --samples there wins (the last one)
-        argv += _risk_samples(cell)
+        argv += _risk_samples(cell, _option(extra, "--samples"))
+    if planner == RISK_EQUAL_SEQUENCES:  # after extra: K x V of the K the others run with
+        k = _option(extra, "--samples")
+        argv += _equal_sequences(cell, k)
+        extra = _without(extra, "--samples")
     return [*argv, *extra, "--no-plots", "--json", "--out", str(out)]
 
 
-def _risk_samples(cell: Cell) -> list[str]:
-    """``--samples K'`` where the task's K is no multiple of its V variants: risk-aware MPPI
-    rolls every sequence out on all V (K = S x V, S > 2) and refuses another K, so it gets
-    the next multiple, S = ceil(K / V) sequences (OmniPushBox: K 300, V 8 -> 304); nothing
-    where the task's K already is one."""
+def _option(argv: Sequence[str], name: str) -> int | None:
+    """The int value of the last ``name VALUE`` in ``argv`` (None if absent)."""
+    value = None
+    for i, arg in enumerate(argv[:-1]):
+        if arg == name:
+            value = int(argv[i + 1])
+    return value
+
+
+def _without(argv: Sequence[str], name: str) -> list[str]:
+    """``argv`` less every ``name VALUE``."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == name:
+            skip = True
+        else:
+            out.append(arg)
+    return out
+
+
+def _k_and_v(cell: Cell, samples: int | None) -> tuple[int, int]:
     from mppi_gym.envs.registry import make_task
 
     config = make_task(cell.env_id, **dict(cell.env_kwargs)).mppi
-    k, v = config.num_samples, config.num_variants
+    return (samples or config.num_samples), config.num_variants
+
+
+def _risk_samples(cell: Cell, samples: int | None = None) -> list[str]:
+    """``--samples K'`` where K (the task's, or ``samples``) is no multiple of its V variants:
+    risk-aware MPPI rolls every sequence out on all V (K = S x V, S > 2) and refuses another
+    K, so it gets the next multiple, S = ceil(K / V) sequences (OmniPushBox: K 300, V 8 ->
+    304); nothing where K already is one."""
+    k, v = _k_and_v(cell, samples)
     return [] if k % v == 0 else ["--samples", str(-(-k // v) * v)]
+
+
+def _equal_sequences(cell: Cell, samples: int | None = None) -> list[str]:
+    """``--samples K V``: risk-aware MPPI with as many sequences as MPPI has samples."""
+    k, v = _k_and_v(cell, samples)
+    return ["--samples", str(k * v)]
 
 
 def _literal(value: Any) -> str:
@@ -138,15 +194,7 @@ def _literal(value: Any) -> str:
 
 def _without_out(argv: Sequence[str]) -> list[str]:
     """``argv`` less ``--out DIR``: a run moved with its folder is still the same run."""
-    out, skip = [], False
-    for arg in argv:
-        if skip:
-            skip = False
-        elif arg == "--out":
-            skip = True
-        else:
-            out.append(arg)
-    return out
+    return _without(argv, "--out")
 
 
 def is_done(report: Path, argv: Sequence[str]) -> bool:
@@ -204,8 +252,10 @@ class CellResult:
         act_ms: median act time over every act of the run [ms].
         seeds: the first and last seed.
         samples, horizon: K and T the planner ran with.
-        machine: the report's machine (its CPU).
+        machine: the report's machine (its GPU, else its CPU).
         complete: whether the run finished.
+        engine: the rollout engine.
+        batch_episodes: episodes planned per engine call (act times are those calls').
     """
 
     key: str
@@ -221,9 +271,11 @@ class CellResult:
     horizon: int | None
     machine: str
     complete: bool
+    engine: str = "mujoco"
+    batch_episodes: int = 1
 
 
-def _result(key: str, doc: Mapping[str, Any]) -> CellResult:
+def _result(key: str, planner: str, doc: Mapping[str, Any]) -> CellResult:
     (agent,) = doc["agents"]
     episodes = [e for e in doc["episodes"] if e.get("agent") == agent["label"]]
     times = [e["time_to_success"] for e in episodes
@@ -233,23 +285,26 @@ def _result(key: str, doc: Mapping[str, Any]) -> CellResult:
     config = (agent.get("settings") or {}).get("config") or {}
     seeds = [int(e["seed"]) for e in episodes] or [int(doc.get("seed", 0))]
     machine = doc.get("machine") or {}
+    gpu = str(machine.get("gpu") or "").split(",")[0]
+    where = gpu or f"{machine.get('cpu') or '?'}, {machine.get('cores') or '?'} cores"
     return CellResult(
-        key=key, planner=str(agent["spec"]), env_id=str(doc["env_id"]),
+        key=key, planner=planner, env_id=str(doc["env_id"]),
         env_kwargs=dict(doc.get("env_kwargs") or {}), episodes=len(episodes),
         successes=sum(bool(e.get("is_success")) for e in episodes),
         time_to_success=statistics.median(times) if times else None,
         act_ms=float(act) if act is not None else None, seeds=(min(seeds), max(seeds)),
         samples=config.get("num_samples"), horizon=config.get("horizon"),
-        machine=f"{machine.get('cpu') or '?'}, {machine.get('cores') or '?'} cores",
-        complete=bool(doc.get("complete")))
+        machine=where, complete=bool(doc.get("complete")),
+        engine=str((agent.get("settings") or {}).get("engine") or "mujoco"),
+        batch_episodes=int(doc.get("batch_episodes") or 1))
 
 
 def load_results(root: Path) -> list[CellResult]:
     """Every cell report under ``root/runs`` (``<cell>__<planner>/episodes.json``)."""
     results = []
     for report in sorted((root / "runs").glob(f"*__*/{REPORT}")):
-        key = report.parent.name.rsplit("__", 1)[0]
-        results.append(_result(key, json.loads(report.read_text())))
+        key, planner = report.parent.name.rsplit("__", 1)
+        results.append(_result(key, planner, json.loads(report.read_text())))
     return results
 
 
@@ -266,47 +321,60 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
     """RESULTS.md: the planner x task table, then risk-aware MPPI against MPPI."""
     cells = list(cells) if cells is not None else sweep_cells()
     by = {(r.key, r.planner): r for r in results}
-    planners = list(dict.fromkeys(p for c in cells for p in c.planners))
-    main = [c for c in cells if c.planners == tuple(planners)]  # the risk variants apart
+    def table_planners(cell: Cell) -> tuple[str, ...]:
+        return tuple(p for p in cell.planners if p != RISK_EQUAL_SEQUENCES)
+
+    planners = list(dict.fromkeys(p for c in cells for p in table_planners(c)))
+    # The risk variants apart (their risk-kv runs are in the second table only).
+    main = [c for c in cells if table_planners(c) == tuple(planners)]
     seeds = sorted({r.seeds for r in results})
+    engines = sorted({r.engine for r in results}) or ["mujoco"]
+    batched = sorted({r.batch_episodes for r in results if r.batch_episodes > 1})
+    per_call = (f" With `--batch-episodes {', '.join(map(str, batched))}` an act time is that "
+                "of one engine call planning that many episodes together." if batched else "")
     lines = [
         "# Every sampling planner on every task", "",
         f"Written by `{command}` from the eval reports in `runs/` (one "
         "`runs/<task>__<planner>/episodes.json` per cell, made by `mppi-gym eval ID --agent "
-        "PLANNER --engine mujoco --episodes 10 --seed 9000 --no-plots`, each report holding "
-        "its exact command); do not edit by hand. CPU, the `mujoco` engine, each task's own K "
-        "and T and planner settings; the sweep's seeds are 9000-9009, which no tuning used. A "
+        f"PLANNER --engine {engines[0]} --episodes 10 --seed 9000 --no-plots`, each report "
+        "holding its exact command); do not edit by hand. Engine: "
+        f"{', '.join(f'`{e}`' for e in engines)}; each task's own T and planner settings, K "
+        "as listed below; the sweep's seeds are 9000-9009, which no tuning used. A "
         "cell: successes / episodes, the median time to success over the successes, the "
         "median act time over all acts of the run (machine: "
         f"{', '.join(sorted({r.machine for r in results})) or '-'}; seeds run: "
-        f"{', '.join(f'{a}-{b}' for a, b in seeds) or '-'}).", "",
+        f"{', '.join(f'{a}-{b}' for a, b in seeds) or '-'}).{per_call}", "",
         "| task | " + " | ".join(planners) + " |",
         "|---|" + "---|" * len(planners)]
     for c in main:
         row = [_cell_text(by.get((c.key, p))) for p in planners]
         lines.append(f"| {c.key} | " + " | ".join(row) + " |")
-    lines += ["", "K and T per task (the task's own): " + ("; ".join(
+    lines += ["", "K and T per task: " + ("; ".join(
         f"{c.key} {_kt(by, c)}" for c in main if _kt(by, c)) or "-") + ".", "",
         "## Risk-aware MPPI against MPPI", "",
         "Where the randomized model variants disagree the most: PandaPushObjects with object "
         "E (the T shape, a random goal of the three), OmniPushBox from start B, "
-        "MobilePickPlace. Risk-aware MPPI rolls each sequence out on all V variants (K = S x "
-        "V; where the task's K is no multiple of V, the next one: OmniPushBox 304 for 300) and "
-        "weighs its mean cost (`RiskSettings`' default).", "",
-        "| task | planner | successes | failure rate | median time to success | act median |",
-        "|---|---|---|---|---|---|"]
+        "MobilePickPlace. Risk-aware MPPI rolls each sequence out on all V variants and "
+        "weighs its mean cost (`RiskSettings`' default): `risk` at MPPI's K (K / V "
+        "sequences; where K is no multiple of V, the next one: OmniPushBox 304 for 300), "
+        f"`{RISK_EQUAL_SEQUENCES}` at MPPI's number of sequences (K x V rollouts, V times the "
+        "work).", "",
+        "| task | planner | K | successes | failure rate | median time to success | act median |",
+        "|---|---|---|---|---|---|---|"]
     for c in cells:
         if not c.risk:
             continue
-        for p in ("mppi", "risk"):
+        for p in ("mppi", "risk", RISK_EQUAL_SEQUENCES):
+            if p not in c.planners:
+                continue
             r = by.get((c.key, p))
             if r is None:
-                lines.append(f"| {c.key} | {p} | not run | | | |")
+                lines.append(f"| {c.key} | {p} | | not run | | | |")
                 continue
             fail = 1 - r.successes / r.episodes if r.episodes else float("nan")
             tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
             act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
-            lines.append(f"| {c.key} | {p} | {r.successes}/{r.episodes} | "
+            lines.append(f"| {c.key} | {p} | {r.samples or '-'} | {r.successes}/{r.episodes} | "
                          f"{r.episodes - r.successes}/{r.episodes} ({100 * fail:.0f} %) | "
                          f"{tts} | {act} |")
     return "\n".join(lines) + "\n"
@@ -314,7 +382,8 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
 
 def _kt(by: Mapping[tuple[str, str], CellResult], cell: Cell) -> str:
     found = {(r.samples, r.horizon) for p in cell.planners
-             if (r := by.get((cell.key, p))) is not None and r.samples}
+             if (r := by.get((cell.key, p))) is not None and r.samples
+             and p != RISK_EQUAL_SEQUENCES}
     return ", ".join(f"K {k} T {t}" for k, t in sorted(found))
 
 

@@ -152,7 +152,7 @@ class SamplingPlanner(EpisodeBatch):
         # The update runs where JAX keeps the noise and the warm start (its default device).
         (self._device,) = self._noise.devices()
         self._pinned, self._command_buffers = pinned_host, xla_command_buffers
-        self._updates: dict[tuple[bool, int], Any] = {}
+        self._updates: dict[tuple[Any, ...], Any] = {}
         self._plans: dict[int, WarmStart] = {}
         self.stage_timer: Callable[[str, float], None] | None = None
         self._scene: np.ndarray | None = None

@@ -17,6 +17,7 @@ plan). The mjx and warp engines plan one episode per call and refuse E > 1.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import warnings
 from typing import Any, ClassVar
@@ -27,6 +28,7 @@ import numpy as np
 
 from mppi_gym.engines import Engine, State, Trajectory
 from mppi_gym.planners.formulas import perturb
+from mppi_gym.planners.jit import jit_update
 from mppi_gym.planners.plan import BatchDiagnostics, WarmStart
 from mppi_gym.planners.support import as_observation, handed_to_jax, no_finite_rollout
 from mppi_gym.settings import MPPIConfig
@@ -49,8 +51,8 @@ def engine_groups(episodes: int, engine_cls: type[Engine], name: str) -> dict[st
     episode per call need not take the keyword), a ValueError where the engine cannot."""
     if episodes > 1 and not engine_cls.supports_groups:
         raise ValueError(f"episodes={episodes}: the {name!r} engine plans one episode per "
-                         "call; use engine='mujoco' to plan several episodes in one call, or "
-                         "episodes=1")
+                         "call; use engine='mujoco' or 'warp' to plan several episodes in one "
+                         "call, or episodes=1")
     return {"groups": episodes} if episodes > 1 else {}
 
 
@@ -74,6 +76,7 @@ class EpisodeBatch:
     _brake_index: Any
     _device: Any
     _pinned: bool | None
+    _updates: dict[tuple[Any, ...], Any]
     _command_buffers: bool
     _warned_mujoco: bool
 
@@ -142,8 +145,13 @@ class EpisodeBatch:
         shapes, same executable), so its actions, plans and diagnostics equal a separate
         run's bit for bit. One function over all E (``jax.vmap``, or E copies in one jit)
         rounds otherwise: XLA fuses and splits the reductions of a bigger graph differently
-        (1e-8 in PointNav's returns at K 256), which episodes then carry. On the CPU, where
-        the batched path runs (the mujoco engine), E calls cost ~0.2 ms each."""
+        (1e-8 in PointNav's returns at K 256), which episodes then carry. On the CPU (the
+        mujoco engine) E calls cost ~0.2 ms each. An engine that is not deterministic (warp,
+        on a GPU, where each call is a launch) gets one vmapped update over all E instead
+        (:meth:`_vmapped_update`)."""
+        if not self.engine.deterministic:
+            return self._vmapped_update(final, next_iteration)(traj, controls, goals, state,
+                                                               noise)
         fn = self._jitted(final, next_iteration)
         traj = handed_to_jax(traj)  # one cast; its row slices are contiguous
         k = self.config.num_samples
@@ -160,6 +168,29 @@ class EpisodeBatch:
             outs.append(fn(part, controls[i], goals[i],
                            jax.tree.map(lambda x, i=i: x[i], state), noise[i]))
         return jax.tree.map(lambda *xs: jnp.stack(xs), *outs)
+
+    def _vmapped_update(self, final: bool, next_iteration: int) -> Any:
+        """:meth:`_update_fn` over the E episodes as one jitted ``vmap``: the same arguments
+        and outputs as :meth:`_batched_update`, the (E K, T, ...) rows split inside."""
+        key = ("episodes", final, next_iteration)
+        if key not in self._updates:
+            fn = functools.partial(self._update_fn, final=final, next_iteration=next_iteration)
+            e = self.episodes
+
+            def batched(traj: Trajectory, controls: jax.Array, goals: jax.Array, state: Any,
+                        noise: jax.Array) -> dict[str, jax.Array]:
+                def split(x: Any) -> Any:
+                    return None if x is None else x.reshape((e, -1, *x.shape[1:]))
+
+                parts = dataclasses.replace(
+                    traj, qpos=split(traj.qpos), qvel=split(traj.qvel),
+                    sensordata=split(traj.sensordata), diverged=split(traj.diverged),
+                    rolled=split(traj.rolled))
+                return jax.vmap(fn)(parts, controls, goals, state, noise)
+
+            self._updates[key] = jit_update(batched, self._device, pinned=self._pinned,
+                                            command_buffers=self._command_buffers)
+        return self._updates[key]
 
     def _initial_batch(self, noise: jax.Array) -> tuple[jax.Array, Any]:
         """Every episode's first warm start, stacked: (E, K, T, nu) controls and (E, ...) rule

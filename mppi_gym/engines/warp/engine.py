@@ -65,6 +65,12 @@ class WarpEngine(Engine):
         substeps: physics steps per control step, the control held for all of them.
         settings: :class:`~mppi_gym.settings.WarpSettings`; None: its defaults. Frozen: to
             change one, build a new engine.
+        groups: G row groups (episodes planned together, see :class:`~.base.Engine`): rows
+            g Kg .. (g + 1) Kg - 1 roll out of group g's state on group g's own copies of the V
+            variants (:meth:`set_group_fields`). The batched model holds G x V copies, in the
+            order v G + g, and world w is row (w mod G) Kg + w div G (:mod:`.kernels`): world
+            w reads copy w mod (G V), which is variant k mod V of its group g for its row
+            g Kg + k, so one graph of K worlds plans all G episodes.
 
     Raises:
         ValueError: Warp has no such device; variants differ in a field MuJoCo Warp shares
@@ -84,6 +90,8 @@ class WarpEngine(Engine):
     Settings = WarpSettings
     settings: WarpSettings
     varies_meshes = False
+    supports_groups = True
+    deterministic = False
     # rollout's stages, in order: the names stage_timer receives.
     STAGES = ("write_state", "load_controls", "launch", "synchronize", "check_overflow",
               "outputs")
@@ -95,16 +103,22 @@ class WarpEngine(Engine):
         horizon: int,
         substeps: int = 1,
         settings: WarpSettings | None = None,
+        *,
+        groups: int = 1,
     ) -> None:
-        super().__init__(variants, num_samples, horizon, substeps, settings)
+        super().__init__(variants, num_samples, horizon, substeps, settings, groups=groups)
         s = self.settings
         self._device = _resolve_device(s.device)
         self.stage_timer: StageTimer | None = None
         self._closed = False
         self._launched = False  # launch() queued work that synchronize() has not waited for
         self._usage: BufferUsage | None = None
-        # The engine's own MjModels (set_fields edits them), with its solver iterations.
-        self._mj_copies = batching.engine_copies(self.variants, s.iterations, s.ls_iterations)
+        # The engine's own MjModels (set_fields edits them), with its solver iterations: group
+        # g's copies of the V variants, and all G x V in the batched model's order v G + g.
+        copies = batching.engine_copies(self.variants, s.iterations, s.ls_iterations)
+        self._group_copies = [copies] + [[m.__copy__() for m in copies]
+                                         for _ in range(1, self.groups)]
+        self._mj_copies = [group[v] for v in range(len(copies)) for group in self._group_copies]
         m0 = self._mj_copies[0]
         # Sensors do not feed back into the dynamics, so the substeps that are not recorded may
         # skip them, unless sensor or actuator histories (delays) or plugins read every step.
@@ -125,7 +139,7 @@ class WarpEngine(Engine):
             step: Callable[[Any, Any], None] = mjw.step
         self._naconmax = int(data.naconmax)
         self._horizon = Horizon(model, data, step, self.horizon, self.substeps, skip_sensors,
-                                self._device)
+                                self._device, self.groups)
         batching.write_static_geom_poses(data, self._mj_copies)
         self._horizon.capture()
 
@@ -195,7 +209,8 @@ class WarpEngine(Engine):
     # -- the rollout, stage by stage -------------------------------------------------------------
 
     def rollout(self, state: State, controls: Any) -> Trajectory:
-        """Roll ``controls`` (K, T, nu) out of ``state``; returns (K, T, ...) float32 JAX views.
+        """Roll ``controls`` (K, T, nu) out of ``state`` (one, or one per group: qpos (G, nq),
+        qvel (G, nv)); returns (K, T, ...) float32 JAX views.
 
         Raises:
             ValueError: wrong shapes, or a state that is not finite.
@@ -223,20 +238,19 @@ class WarpEngine(Engine):
         return result
 
     def write_state(self, state: State) -> None:
-        """Check ``state`` (qpos (nq,), qvel (nv,), finite) and put it into the pinned host
-        buffer that :meth:`launch` copies every world's start state from."""
+        """Check ``state`` (qpos (nq,) and qvel (nv,), or one per group: (G, nq) and (G, nv);
+        finite) and put it into the pinned host buffer that :meth:`launch` copies every
+        world's start state from."""
         self._check_open()
         self._check_synchronized("write_state")  # the running launch may still read the buffer
+        self.check_state(state)
         m = self.model
-        if np.shape(state.qpos) != (m.nq,) or np.shape(state.qvel) != (m.nv,):
-            raise ValueError(f"state must have qpos ({m.nq},) and qvel ({m.nv},), got "
-                             f"{np.shape(state.qpos)} and {np.shape(state.qvel)}")
         qpos0 = np.asarray(state.qpos, dtype=np.float32)
         qvel0 = np.asarray(state.qvel, dtype=np.float32)
         if not (np.isfinite(qpos0).all() and np.isfinite(qvel0).all()):
             raise ValueError(f"state must be finite, got qpos {state.qpos} and qvel {state.qvel}")
-        self._horizon.state_host_np[: m.nq] = qpos0
-        self._horizon.state_host_np[m.nq:] = qvel0
+        self._horizon.state_host_np[:, :m.nq] = qpos0  # one row broadcasts to every group
+        self._horizon.state_host_np[:, m.nq:] = qvel0
 
     def load_controls(self, controls: Any) -> None:
         """Copy (K, T, nu) controls into the device buffer the rollout reads.
@@ -322,8 +336,26 @@ class WarpEngine(Engine):
         self._check_open()
         for m in self._mj_copies:
             apply_edits(m, edits)
-        batching.clear_neutral_flags(self._mj_copies)
-        cpu_models = batching.put_on_cpu(self._mj_copies)
+        self._upload(range(len(self._mj_copies)))
+
+    def set_group_fields(self, group: int, edits: FieldEdits) -> None:
+        """Apply ``edits`` to group ``group``'s copies of the variants only, and upload them as
+        :meth:`set_fields` does."""
+        self._check_open()
+        self.check_group(group)
+        for m in self._group_copies[group]:
+            apply_edits(m, edits)
+        # The copies of group g sit at v G + g of the batched model.
+        self._upload(range(group, len(self._mj_copies), self.groups))
+
+    def _upload(self, edited: range) -> None:
+        """Put the edited copies (indices into the batched model's order) on Warp's CPU device
+        again and copy what changed into the device model (or rebuild it)."""
+        batching.clear_neutral_flags([self._mj_copies[i] for i in edited])
+        cpu_models = list(self._cpu_models)
+        for i, put in zip(edited, batching.put_on_cpu([self._mj_copies[i] for i in edited]),
+                          strict=True):
+            cpu_models[i] = put
         baked = batching.baked_fields(cpu_models[0])
         with wp.ScopedDevice(self._device):
             batching.write_static_geom_poses(self._horizon.data, self._mj_copies)

@@ -47,10 +47,12 @@ class Horizon:
         skip_sensors: whether physics steps whose sensors are not recorded skip the sensor
             stages.
         device: the Warp device of ``model`` and ``data``.
+        groups: G row groups, each rolling out of its own start state (world w is row
+            (w mod G) K/G + w div G of the buffers below: :func:`.kernels.world_row`).
 
     Attributes (float32 unless noted; nq, nv, nu, nsensordata of the model):
-        state_host: (nq + nv,) host buffer, pinned on CUDA, the start state is copied from;
-            ``state_host_np`` is a numpy view of it.
+        state_host: (G, nq + nv) host buffer, pinned on CUDA, the groups' start states are
+            copied from; ``state_host_np`` is a numpy view of it.
         controls: (K, T, nu) device buffer the rollout reads its controls from.
         qpos, qvel, sensordata: (K, T, nq), (K, T, nv), (K, T, nsensordata) device outputs.
         peak_host: (6,) int host buffer, pinned on CUDA: the rollout's buffer peaks
@@ -59,17 +61,18 @@ class Horizon:
     """
 
     def __init__(self, model: Any, data: Any, step_function: Callable[[Any, Any], None],
-                 horizon: int, substeps: int, skip_sensors: bool, device: Any) -> None:
+                 horizon: int, substeps: int, skip_sensors: bool, device: Any,
+                 groups: int = 1) -> None:
         self.model, self.data, self.step_function = model, data, step_function
         self.forward_function: Callable[[Any, Any], None] = getattr(step_function, "forward",
                                                                     mjw.forward)
         self.horizon, self.substeps, self.skip_sensors = horizon, substeps, skip_sensors
-        self.device = device
+        self.device, self.groups = device, groups
         self.graph: Any = None
         k, nq, nv, nu = data.nworld, model.nq, model.nv, model.nu
         with wp.ScopedDevice(device):
             self._all_worlds = wp.ones(k, dtype=bool)  # reset_data's mask
-            self._state0 = wp.zeros(nq + nv, dtype=float)
+            self._state0 = wp.zeros((groups, nq + nv), dtype=float)
             self._peak = wp.zeros(len(PEAK_SLOTS), dtype=int)
             self.controls = wp.zeros((k, horizon, nu), dtype=float)
             self.qpos = wp.zeros((k, horizon, nq), dtype=float)
@@ -79,7 +82,7 @@ class Horizon:
         # the copies are nodes of the graph itself and a rollout makes one launch and one sync.
         pinned = device.is_cuda
         self.peak_host = wp.zeros(len(PEAK_SLOTS), dtype=int, device="cpu", pinned=pinned)
-        self.state_host = wp.zeros(nq + nv, dtype=float, device="cpu", pinned=pinned)
+        self.state_host = wp.zeros((groups, nq + nv), dtype=float, device="cpu", pinned=pinned)
         self.state_host_np = self.state_host.numpy()  # a view: writes reach the pinned buffer
 
     def physics_step(self, sensors: bool) -> None:
@@ -118,17 +121,19 @@ class Horizon:
                 self.physics_step(sensors=self._recorded(t, sub))
                 if sub == 0 and t > 0 and not one_substep:
                     wp.launch(record_sensors_kernel, dim=d.nworld,
-                              inputs=[d.sensordata, t - 1], outputs=[self.sensordata])
+                              inputs=[d.sensordata, t - 1, self.groups],
+                              outputs=[self.sensordata])
             # With one substep the record kernel copies the sensors too (one launch fewer).
             wp.launch(record_kernel, dim=d.nworld,
                       inputs=[d.qpos, d.qvel, d.sensordata, t, t - 1 if one_substep else -1,
-                              self.controls, d.nacon, d.ncollision, d.nefc, d.overflow,
-                              d.solver_niter],
+                              self.groups, self.controls, d.nacon, d.ncollision, d.nefc,
+                              d.overflow, d.solver_niter],
                       outputs=[self.qpos, self.qvel, self.sensordata, d.ctrl, self._peak])
         # The sensors at x_T, the last control held (ctrl keeps it after the last record).
         self.forward_function(m, d)
         wp.launch(record_sensors_kernel, dim=d.nworld,
-                  inputs=[d.sensordata, self.horizon - 1], outputs=[self.sensordata])
+                  inputs=[d.sensordata, self.horizon - 1, self.groups],
+                  outputs=[self.sensordata])
         wp.copy(self.peak_host, self._peak)
 
     def capture(self) -> None:

@@ -1,6 +1,10 @@
 """The engine's own Warp kernels: the start state in, and per control step the outputs out.
 
-Both run one thread per world. Arrays are float32 (Warp's ``float``); K worlds, T control steps.
+All run one thread per world. Arrays are float32 (Warp's ``float``); K worlds, T control steps.
+With G row groups (episodes planned together) world w is row (w mod G) Kg + w div G of the
+(K, T, ...) controls and outputs (Kg = K / G, group-major rows; :func:`world_row`), so world
+w of the batched model (variant w mod (G V)) is variant k mod V of its group g
+(see ``WarpEngine``); with one group, world w is row w.
 """
 
 from __future__ import annotations
@@ -9,27 +13,38 @@ import typing
 
 import warp as wp
 
-__all__ = ["record_kernel", "record_sensors_kernel", "start_state_kernel"]
+__all__ = ["record_kernel", "record_sensors_kernel", "start_state_kernel", "world_row"]
+
+
+@wp.func
+@typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
+def world_row(world: int, nworld: int, groups: int):
+    """The row of the (K, T, ...) buffers that world ``world`` reads and writes."""
+    return (world % groups) * (nworld // groups) + world // groups
 
 
 @wp.kernel
 @typing.no_type_check  # Warp's kernel language, not Python: its stubs do not model it
 def start_state_kernel(
-    state0: wp.array[float],
+    state0: wp.array2d[float],
     controls: wp.array3d[float],
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
     ctrl: wp.array2d[float],
 ):
-    """Every world starts at state0 = [qpos (nq), qvel (nv)] with its controls[:, 0] (K, T, nu)."""
+    """Every world starts at its group's state0 row (G, nq + nv) = [qpos, qvel] with its
+    row's controls[:, 0] (K, T, nu)."""
     world = wp.tid()
+    groups = state0.shape[0]
+    group = world % groups
+    row = world_row(world, qpos.shape[0], groups)
     nq = qpos.shape[1]
     for i in range(nq):
-        qpos[world, i] = state0[i]
+        qpos[world, i] = state0[group, i]
     for i in range(qvel.shape[1]):
-        qvel[world, i] = state0[nq + i]
+        qvel[world, i] = state0[group, nq + i]
     for j in range(ctrl.shape[1]):
-        ctrl[world, j] = controls[world, 0, j]
+        ctrl[world, j] = controls[row, 0, j]
 
 
 @wp.kernel
@@ -40,6 +55,7 @@ def record_kernel(
     sensordata: wp.array2d[float],
     t: int,
     sensor_slot: int,
+    groups: int,
     controls: wp.array3d[float],
     nacon: wp.array[int],
     ncollision: wp.array[int],
@@ -61,16 +77,17 @@ def record_kernel(
     physics steps: each launch costs a few microseconds however little it does.
     """
     world = wp.tid()
+    row = world_row(world, qpos.shape[0], groups)
     for i in range(qpos.shape[1]):
-        qpos_out[world, t, i] = qpos[world, i]
+        qpos_out[row, t, i] = qpos[world, i]
     for i in range(qvel.shape[1]):
-        qvel_out[world, t, i] = qvel[world, i]
+        qvel_out[row, t, i] = qvel[world, i]
     if sensor_slot >= 0:
         for i in range(sensordata.shape[1]):
-            sensordata_out[world, sensor_slot, i] = sensordata[world, i]
+            sensordata_out[row, sensor_slot, i] = sensordata[world, i]
     if t + 1 < controls.shape[1]:
         for j in range(ctrl.shape[1]):
-            ctrl[world, j] = controls[world, t + 1, j]
+            ctrl[world, j] = controls[row, t + 1, j]
     # peak: diagnostics.PEAK_SLOTS. The overflow bits stay set until reset_data, so they cover
     # every physics step; the counts are those of the step just taken.
     wp.atomic_max(peak, 2, nefc[world])
@@ -87,9 +104,12 @@ def record_kernel(
 def record_sensors_kernel(
     sensordata: wp.array2d[float],
     slot: int,
+    groups: int,
     sensordata_out: wp.array3d[float],
 ):
-    """Copy every world's sensors into row ``slot`` of the (K, T, nsensordata) output."""
+    """Copy every world's sensors into step ``slot`` of its row of the (K, T, nsensordata)
+    output."""
     world = wp.tid()
+    row = world_row(world, sensordata.shape[0], groups)
     for i in range(sensordata.shape[1]):
-        sensordata_out[world, slot, i] = sensordata[world, i]
+        sensordata_out[row, slot, i] = sensordata[world, i]
