@@ -253,6 +253,11 @@ def test_groups_roll_out_their_own_states_variants_and_scenes():
         with pytest.raises(ValueError, match=r"or, one per group, \(2, "):
             warp_engine.rollout(State(np.zeros((3, variants[0].nq)),
                                       np.zeros((3, variants[0].nv))), controls)
+        # Contact filtering is baked into the kernels, one for all worlds: no group's own.
+        filtered = {"geom_contype": (np.array([wall]), np.array([0])),
+                    "geom_conaffinity": (np.array([wall]), np.array([0]))}
+        with pytest.raises(ValueError, match="the edit of group 1 changes a setting MuJoCo Warp"):
+            warp_engine.set_group_fields(1, filtered)
     finally:
         warp_engine.close()
         reference.close()

@@ -357,6 +357,14 @@ class WarpEngine(Engine):
                           strict=True):
             cpu_models[i] = put
         baked = batching.baked_fields(cpu_models[0])
+        if self.groups > 1:
+            for i in edited:  # what the kernels bake in is one for all worlds, every group's
+                if not batching.same_baked_fields(batching.baked_fields(cpu_models[i]), baked):
+                    raise ValueError(
+                        f"the edit of group {i % self.groups} changes a setting MuJoCo Warp "
+                        "shares between all worlds (an option, a size or a flag its kernels "
+                        "bake in), which group 0 does not have; edit that for every group "
+                        "with set_fields, or plan those episodes with separate engines")
         with wp.ScopedDevice(self._device):
             batching.write_static_geom_poses(self._horizon.data, self._mj_copies)
             if (batching.same_baked_fields(baked, self._baked) and batching.upload_in_place(
