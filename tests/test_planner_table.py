@@ -91,3 +91,16 @@ def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):
     assert all(row in lines for row in failures)
     assert "PointNav K 16 T 4" in text and "seeds run: 9000-9000" in text
     assert text == results_markdown(load_results(tmp_path), [cell, other], "the test")
+
+
+def test_a_stopped_run_says_so_in_both_tables():
+    from mppi_gym.evaluate.planner_table import CellResult
+
+    cell = Cell("PointNav", "mppi_gym/PointNav-v0", {}, ("mppi", "risk"), risk=True)
+    stopped = CellResult(key="PointNav", planner="risk", env_id=cell.env_id, env_kwargs={},
+                         episodes=5, successes=0, time_to_success=None, act_ms=30.0,
+                         seeds=(9000, 9004), samples=1024, horizon=12, machine="x",
+                         complete=False)
+    text = results_markdown([stopped], [cell], "the test")
+    assert "| PointNav | not run | 0/5, -, 30.0 ms (stopped) |" in text.splitlines()
+    assert "| PointNav | risk | 1024 | 0/5 (stopped) | 5/5 (100 %) | - | 30.0 ms |" in text

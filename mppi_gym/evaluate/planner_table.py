@@ -374,7 +374,9 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
             fail = 1 - r.successes / r.episodes if r.episodes else float("nan")
             tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
             act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
-            lines.append(f"| {c.key} | {p} | {r.samples or '-'} | {r.successes}/{r.episodes} | "
+            stopped = "" if r.complete else " (stopped)"
+            lines.append(f"| {c.key} | {p} | {r.samples or '-'} | {r.successes}/{r.episodes}"
+                         f"{stopped} | "
                          f"{r.episodes - r.successes}/{r.episodes} ({100 * fail:.0f} %) | "
                          f"{tts} | {act} |")
     return "\n".join(lines) + "\n"
