@@ -153,15 +153,20 @@ def test_a_worker_killed_mid_sweep_loses_no_episode(two_workers, sequential, tmp
 def test_ctrl_c_stops_the_workers_and_keeps_what_finished(two_workers, tmp_path, capsys):
     out = tmp_path / "stopped"
     argv = [*COMPARE, "--out", str(out), "--ray", "--ray-workers", "2"]
-    # Enough left to interrupt: the driver sees Ctrl-C between ray.wait slices (0.5 s), and
-    # with 10 episodes a quiet CI machine finished all 20 before it did (exit 0, not 130).
-    argv[argv.index(str(EPISODES))] = "40"
-    when_episodes(out / "episodes.json", 1, lambda: os.kill(os.getpid(), signal.SIGINT))
-    assert run(argv) == 130
+    argv[argv.index(str(EPISODES))] = "10"  # enough left to interrupt
+    # Python raises KeyboardInterrupt on SIGINT only where it installed its handler, which it
+    # does not when the process starts with SIGINT ignored (a job that a non-interactive shell
+    # started with `&`, as a CI runner may): set it here, or the sweep runs to its end.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        when_episodes(out / "episodes.json", 1, lambda: os.kill(os.getpid(), signal.SIGINT))
+        assert run(argv) == 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
     report = json.loads((out / "episodes.json").read_text())
     assert report["complete"] is False and report["stopped"] == "KeyboardInterrupt"
     keys = [(e["agent"], e["seed"]) for e in report["episodes"]]
-    assert 1 <= len(keys) < 80 and keys == sorted(set(keys), key=keys.index)
+    assert 1 <= len(keys) < 20 and keys == sorted(set(keys), key=keys.index)
     assert keys == sorted(keys, key=lambda k: (k[0] != "mppi", k[1]))  # seed order, agent-major
     assert live_workers() == []  # their work stopped
 
