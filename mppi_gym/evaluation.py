@@ -1,9 +1,8 @@
 """The one evaluation loop: any policy with ``act(obs)`` on any registered id, seeded episodes.
 
 MPPI and RL baselines go through the same loop, so their numbers compare on the same ids.
-:func:`run_episodes_batched` is the same loop for a sampling planner that plans E episodes in
-one call (``episodes=E``): E worlds stepped in lockstep, each episode's result the same as
-:func:`run_episode`'s for its seed.
+:func:`run_episodes_batched` is it for a planner of E episodes per call (``episodes=E``): E
+worlds in lockstep, each episode's result the one :func:`run_episode` gives its seed.
 """
 
 from __future__ import annotations
@@ -181,8 +180,7 @@ def run_episodes_batched(
 
     The E worlds' ``step`` calls run on ``step_threads`` threads (default: min(E, CPU cores);
     MuJoCo releases the GIL while it steps, and the worlds are independent, so the results are
-    the same on any number): on a GPU, where one call plans all E, stepping E MuJoCo C worlds
-    one after the other took most of each lockstep's time (PandaPush, E 8: ~24 of 35 ms).
+    the same on any number of threads).
 
     Each world runs its episodes one after the other, as :func:`run_episode` does: reset with
     the seed, ``policy.reset(episode=e)``, act and step until terminated or truncated. A world
@@ -212,6 +210,9 @@ def run_episodes_batched(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds is empty: run_episodes_batched needs at least one seed")
+    threads = min(count, os.cpu_count() or 1) if step_threads is None else step_threads
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"step_threads must be an int >= 1, got {step_threads!r}")
     if recorders is not None and len(recorders) != count:
         raise ValueError(f"recorders has {len(recorders)} entries, expected one per world "
                          f"(the policy's episodes={count})")
@@ -228,10 +229,6 @@ def run_episodes_batched(
     try:
         for _ in range(count):
             worlds.append(make())
-        threads = min(count, os.cpu_count() or 1) if step_threads is None else step_threads
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-            raise ValueError(f"step_threads must be an int >= 1 (threads stepping the worlds), "
-                             f"got {step_threads!r}")
         with ThreadPoolExecutor(threads) as pool:
             return _lockstep(worlds, policy, seeds, progress, recorders, pool)
     finally:
@@ -277,16 +274,13 @@ def _lockstep(worlds: Sequence[gym.Env], policy: BatchPolicy, seeds: list[int],
             first = running[0]
             assert first is not None  # seeds is not empty: world 0 has started
             obs[e] = first.first_obs
-    def worlds_step(e: int, action: np.ndarray) -> Any:
-        return worlds[e].step(action)
-
     while any(r is not None for r in running):
         began = time.perf_counter()
         actions = policy.act_batch(np.stack(obs))
         elapsed = time.perf_counter() - began
         active = [e for e, episode in enumerate(running) if episode is not None]
-        stepped = dict(zip(active, pool.map(worlds_step, active, [actions[e] for e in active]),
-                           strict=True))
+        stepped = dict(zip(active, pool.map(lambda e, a: worlds[e].step(a), active,
+                                            [actions[e] for e in active]), strict=True))
         for e, episode in enumerate(running):
             if episode is None:
                 continue

@@ -119,31 +119,33 @@ def eval_argv(cell: Cell, planner: str, out: Path, *, seed: int = FIRST_SEED,
     """The ``mppi-gym eval`` arguments of one cell (``extra``: more options, e.g. a smaller K
     for a smoke run; they are part of the command a finished run is matched by)."""
     agent = "risk" if planner == RISK_EQUAL_SEQUENCES else planner
-    engine = "mujoco"
-    for i, arg in enumerate(extra[:-1]):
-        if arg == "--engine":  # the sweep's engine instead of mujoco
-            engine = extra[i + 1]
+    engine = _option(extra, "--engine") or "mujoco"  # the sweep's engine instead of mujoco
     extra = _without(extra, "--engine")
     argv = ["eval", cell.env_id, "--agent", agent, "--engine", engine, "--episodes",
             str(episodes), "--seed", str(seed)]
     for key, value in cell.env_kwargs.items():
         argv += ["--env-kwarg", f"{key}={_literal(value)}"]
     if planner == "risk":  # before extra: an explicit --samples there wins (the last one)
-        argv += _risk_samples(cell, _option(extra, "--samples"))
+        argv += _risk_samples(cell, _samples(extra))
     if planner == RISK_EQUAL_SEQUENCES:  # after extra: K x V of the K the others run with
-        k = _option(extra, "--samples")
-        argv += _equal_sequences(cell, k)
+        argv += _equal_sequences(cell, _samples(extra))
         extra = _without(extra, "--samples")
     return [*argv, *extra, "--no-plots", "--json", "--out", str(out)]
 
 
-def _option(argv: Sequence[str], name: str) -> int | None:
-    """The int value of the last ``name VALUE`` in ``argv`` (None if absent)."""
+def _option(argv: Sequence[str], name: str) -> str | None:
+    """The value of the last ``name VALUE`` in ``argv`` (None if absent)."""
     value = None
     for i, arg in enumerate(argv[:-1]):
         if arg == name:
-            value = int(argv[i + 1])
+            value = argv[i + 1]
     return value
+
+
+def _samples(argv: Sequence[str]) -> int | None:
+    """K of ``--samples K`` in ``argv`` (None if absent)."""
+    value = _option(argv, "--samples")
+    return None if value is None else int(value)
 
 
 def _without(argv: Sequence[str], name: str) -> list[str]:
