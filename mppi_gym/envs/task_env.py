@@ -109,9 +109,12 @@ class TaskEnv(MujocoEnv):
         self._episode: Any = None
         self._metrics: EpisodeMetrics | None = None
         self._steps = 0
-        # The world evaluates one state at a time: K = T = 1.
+        # The world evaluates one state at a time: K = T = 1, on the host whatever JAX's
+        # default device: on a GPU one state's cost is launches and a round trip per step,
+        # queued behind the planner's work.
         self.task.check_cost_terms(1, 1)
         self._cost_terms = jax.jit(self.task.cost_terms)
+        self._host = jax.devices("cpu")[0]
         # Puts back the fields the running episode's scene edits wrote into self.model.
         self._undo_scene: tuple[mujoco.MjModel, Callable[[], None]] | None = None
         obs_space = spaces.Box(-np.inf, np.inf, shape=(self.task.obs_dim,), dtype=np.float64)
@@ -268,9 +271,10 @@ class TaskEnv(MujocoEnv):
             qpos=self.data.qpos[None, None].copy(), qvel=self.data.qvel[None, None].copy(),
             sensordata=self.data.sensordata[None, None].copy(), layout=self.task.layout,
         )
-        terms = {name: float(np.asarray(v)[0, 0]) for name, v in
-                 self._cost_terms(traj, jnp.asarray(action[None, None]),
-                                  jnp.asarray(self._episode.goal)).items()}
+        with jax.default_device(self._host):
+            terms = {name: float(np.asarray(v)[0, 0]) for name, v in
+                     self._cost_terms(traj, jnp.asarray(action[None, None]),
+                                      jnp.asarray(self._episode.goal)).items()}
         cost = float(sum(terms.values()))
         info: dict[str, Any] = {f"cost_{name}": value for name, value in terms.items()}
         info["unstable"] = unstable
