@@ -6,8 +6,9 @@
 
 For each E of ``--sizes``: a planner built with ``episodes=E`` runs the same seeds through
 :func:`mppi_gym.evaluation.run_episodes_batched` (E worlds in lockstep, one engine call per
-step); the wall time after one warm-up plan (JIT compilation; the E worlds are made inside
-the timing) gives episodes per minute and control steps per second. Every E's per-seed
+step); the wall time after two warm-up plans (JIT compilation of the update and of the
+splice that gives a reset episode its fresh warm start), with the E worlds made before the
+clock starts, gives episodes per minute and control steps per second. Every E's per-seed
 results are compared with the first size's: on a deterministic engine (mujoco) they must be
 the same episodes (the field ``same_results``; warp's runs differ in their last bits, so there
 ``successes`` per seed are what compares). The JSON carries the date, machine and
@@ -56,11 +57,15 @@ def main(argv: list[str] | None = None) -> int:
         agent = build_planner(task, engine=args.engine, episodes=e,
                               num_samples=args.samples, horizon=args.horizon)
         first = world.reset(seed=args.seed)[0]
-        agent.act_batch(np.stack([first] * e))  # compiles the update: not part of the timing
+        # Compiles the update, then the splice of a fresh warm start into kept ones: neither
+        # is part of the timing, and neither are the E worlds, made here.
+        agent.act_batch(np.stack([first] * e))
+        agent.reset(episode=0)
+        agent.act_batch(np.stack([first] * e))
         agent.reset()
+        worlds = [make_world(args.env, env_kwargs=env_kwargs, seed=args.seed) for _ in range(e)]
         start = time.perf_counter()
-        results = run_episodes_batched(lambda: make_world(args.env, env_kwargs=env_kwargs,
-                                                          seed=args.seed), agent, seeds)
+        results = run_episodes_batched(worlds.pop, agent, seeds)
         wall = time.perf_counter() - start
         outcome = [{k: v for k, v in r.summary().items() if not k.startswith("act_ms")}
                    for r in results]
