@@ -104,3 +104,16 @@ def test_a_stopped_run_says_so_in_both_tables():
     text = results_markdown([stopped], [cell], "the test")
     assert "| PointNav | not run | 0/5, -, 30.0 ms (stopped) |" in text.splitlines()
     assert "| PointNav | risk | 1024 | 0/5 (stopped) | 5/5 (100 %) | - | 30.0 ms |" in text
+
+
+def test_a_table_of_runs_on_two_machines_says_which_ran_where():
+    from mppi_gym.evaluate.planner_table import CellResult
+
+    cells = [Cell(key, f"mppi_gym/{key}-v0", {}, ("mppi",)) for key in ("PointNav", "PandaPush")]
+    runs = [CellResult(key=c.key, planner="mppi", env_id=c.env_id, env_kwargs={}, episodes=2,
+                       successes=2, time_to_success=1.0, act_ms=5.0, seeds=(9000, 9001),
+                       samples=64, horizon=8, machine=gpu, complete=True)
+            for c, gpu in zip(cells, ("GPU A", "GPU B"), strict=True)]
+    text = results_markdown(runs, cells, "the test")
+    assert "Machine per task: PointNav GPU A; PandaPush GPU B." in text.splitlines()
+    assert "Machine per task" not in results_markdown(runs[:1], cells, "the test")

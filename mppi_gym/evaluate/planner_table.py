@@ -352,7 +352,12 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
         row = [_cell_text(by.get((c.key, p))) for p in planners]
         lines.append(f"| {c.key} | " + " | ".join(row) + " |")
     lines += ["", "K and T per task: " + ("; ".join(
-        f"{c.key} {_kt(by, c)}" for c in main if _kt(by, c)) or "-") + ".", "",
+        f"{c.key} {_kt(by, c)}" for c in main if _kt(by, c)) or "-") + "."]
+    if len({r.machine for r in results}) > 1:  # act times compare only on one machine
+        lines.append("Machine per task: " + "; ".join(
+            f"{key} {', '.join(sorted({r.machine for r in results if r.key == key}))}"
+            for key in dict.fromkeys(r.key for r in results)) + ".")
+    lines += ["",
         "## Risk-aware MPPI against MPPI", "",
         "Where the randomized model variants disagree the most: PandaPushObjects with object "
         "E (the T shape, a random goal of the three), OmniPushBox from start B, "
