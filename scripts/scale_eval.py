@@ -10,6 +10,9 @@ with ``--ray`` and 2 workers of 1 core each; Ray starts once, before anything el
 is reported on its own, not in the sweeps). Each time is the command's wall time, so the
 workers' start, build and JIT compilation count against them. Every Ray run's episodes must be
 the sequential run's (``episode_differences``): the script says which differ and exits 1.
+A Ray run also gets its steady rate: episodes per minute between the arrival of the W-th
+result (W workers, each started, built and compiled) and the last, from the report's
+``cluster.arrivals_s``, what a sweep long enough to hide the start approaches.
 Writes date, machine, versions (Ray's too), the command, each run's wall time, episodes per
 minute and its ratio to the sequential run to ``--json`` (default
 ``benchmarks/scale/pointnav_cpu.json``). Measure on an otherwise idle machine.
@@ -68,6 +71,17 @@ def timed_eval(argv: list[str]) -> tuple[float, dict[str, Any]]:
     return wall, json.loads((out / "episodes.json").read_text())
 
 
+def steady_rate(cluster: dict[str, Any] | None) -> float | None:
+    """Episodes per minute from the W-th arrival to the last (W workers); None without a
+    cluster or with no more arrivals than workers."""
+    if not cluster:
+        return None
+    arrivals, workers = sorted(cluster.get("arrivals_s") or []), int(cluster["workers"])
+    if len(arrivals) <= workers or arrivals[-1] <= arrivals[workers - 1]:
+        return None
+    return 60.0 * (len(arrivals) - workers) / (arrivals[-1] - arrivals[workers - 1])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     import ray  # the ray extra: pip install 'mppi-gym[ray]'
@@ -106,8 +120,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         ray.shutdown()
     for run in runs:
         run["ratio_to_sequential"] = run["episodes_per_minute"] / runs[0]["episodes_per_minute"]
+        run["steady_episodes_per_minute"] = steady_rate(run["cluster"])
+        steady = run["steady_episodes_per_minute"]
         print(f"{run['name']}: {run['episodes_per_minute']:.1f} episodes/min "
-              f"(x{run['ratio_to_sequential']:.2f}), {run['wall_s']:.1f} s", file=sys.stderr)
+              f"(x{run['ratio_to_sequential']:.2f}), {run['wall_s']:.1f} s"
+              + ("" if steady is None else f", steady {steady:.1f} episodes/min"),
+              file=sys.stderr)
     write_report(args.json, {
         "env_id": ENV, "episodes": args.episodes, "samples": args.samples,
         "ray_start_s": ray_start_s, "ray_version": package_versions(("ray",))["ray"],

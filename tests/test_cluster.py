@@ -113,6 +113,9 @@ def test_two_workers_give_the_sequential_episodes(two_workers, sequential, tmp_p
     report = json.loads((out / "episodes.json").read_text())
     assert report["complete"] is True
     assert report["cluster"]["workers"] == 2 and report["cluster"]["workers_replaced"] == 0
+    # One arrival per episode, in the order they came: the sweep's steady rate is read off it.
+    arrivals = report["cluster"]["arrivals_s"]
+    assert len(arrivals) == 2 * EPISODES and arrivals == sorted(arrivals) and arrivals[0] > 0
     # Same rows in the same order (agent by agent, seed order), same results: MPPI's and the
     # random agent's, whose draws follow the episode's place in the run.
     assert [(e["agent"], e["seed"]) for e in report["episodes"]] == [

@@ -129,3 +129,12 @@ def test_rl_results_reports_the_first_act_apart_from_the_rest(tmp_path, first_ac
     (result,) = json.loads((tmp_path / "results.json").read_text())["tasks"][
         "mppi_gym/PointNav-v0"]
     assert (result["first_act_ms"], result["act_ms_p99"]) == (first_act_ms, 21.7)
+
+
+def test_scale_eval_steady_rate_leaves_out_the_workers_start():
+    rate = _load("scale_eval").steady_rate
+    # Two workers: the first two arrivals carry the start; then 4 episodes in 6 s.
+    assert rate({"workers": 2, "arrivals_s": [5.0, 5.5, 7.0, 8.0, 10.0, 11.5]}) == 40.0
+    assert rate({"workers": 1, "arrivals_s": [3.0, 1.0, 2.0]}) == 60.0  # sorted first
+    assert rate({"workers": 2, "arrivals_s": [5.0, 6.0]}) is None  # nothing after the start
+    assert rate(None) is None

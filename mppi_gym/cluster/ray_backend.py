@@ -25,6 +25,7 @@ import contextlib
 import dataclasses
 import logging
 import socket
+import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol
@@ -168,6 +169,10 @@ class Cluster:
         self.workers = 0
         self.gpus_per_worker = 0
         self.restarts = 0  # workers replaced after dying under an episode
+        # Seconds from the last sweep's start to each episode's arrival here, in arrival
+        # order: after the first ``workers`` arrivals (the workers' start and build) their
+        # spacing is the cluster's steady rate.
+        self.arrivals_s: list[float] = []
         self.env_vars = dict(env_vars or {})
         self._actors: list[Any] = []
         self._actor_class: Any = None
@@ -227,11 +232,12 @@ class Cluster:
 
     def describe(self) -> dict[str, Any]:
         """What a report says of the cluster: address, workers, cores and GPUs per worker,
-        workers replaced so far, Ray's version."""
+        workers replaced so far, Ray's version, and the last sweep's ``arrivals_s``."""
         return {"address": self.options.address, "workers": self.workers,
                 "cores_per_worker": self.options.cores, "gpus_per_worker": self.gpus_per_worker,
                 "workers_replaced": self.restarts,
-                "ray": getattr(self.ray, "__version__", None)}
+                "ray": getattr(self.ray, "__version__", None),
+                "arrivals_s": list(self.arrivals_s)}
 
     # ------------------------------------------------------------------ workers
 
@@ -285,6 +291,8 @@ class Cluster:
         lost: collections.Counter[Episode] = collections.Counter()
         running: dict[Any, tuple[Any, Episode]] = {}
         delivered = 0
+        began = time.perf_counter()
+        self.arrivals_s = []
         while len(self._actors) < min(self.workers, len(episodes)):
             self._spawn()
         idle = list(self._actors)
@@ -311,6 +319,7 @@ class Cluster:
                         todo.appendleft(episode)
                         continue
                     idle.append(actor)
+                    self.arrivals_s.append(time.perf_counter() - began)
                     done[place[episode]] = finished
                     while delivered in done:
                         on_result(done.pop(delivered))
