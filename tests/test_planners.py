@@ -54,6 +54,21 @@ def test_cem_fits_mean_and_std_of_the_elites():
     np.testing.assert_allclose(mean, np.asarray(CONTROLS)[[1, 4]].mean(0), rtol=1e-6)
 
 
+def test_cem_std_keeps_its_smoothing_share_of_the_old_std():
+    task = mppi_gym.make_task("mppi_gym/PointNav-v0")
+    config = dataclasses.replace(task.mppi, num_samples=16, horizon=CONTROLS.shape[1])
+    planner = CEM(task, config, engine="mujoco",
+                  planner_settings=CEMSettings(num_elites=3, std_min=0.0, smoothing=0.75))
+    old = jnp.full(CONTROLS.shape[1:], 2.0)
+    _, std, _ = elite_fit(COSTS, CONTROLS, 3)
+    new = planner.update(COSTS, CONTROLS, old).state
+    expected = 0.75 * 2.0 + 0.25 * np.asarray(std)
+    # The next step's std: this step's, shifted one step along like the plan.
+    np.testing.assert_allclose(new, np.concatenate([expected[1:], expected[-1:]]), rtol=1e-5)
+    assert CEMSettings().smoothing > 0  # the default keeps part of the old std
+    planner.close()
+
+
 def test_cem_settings_are_checked():
     with pytest.raises(ValueError, match="elite_fraction must lie in"):
         CEMSettings(elite_fraction=0.0)
@@ -76,7 +91,7 @@ def test_cem_std_follows_the_elites_down_to_its_floor():
     config = dataclasses.replace(task.mppi, num_samples=32)
     floor = 0.3
     planner = CEM(task, config, engine="mujoco",
-                  planner_settings=CEMSettings(num_elites=4, std_min=floor))
+                  planner_settings=CEMSettings(num_elites=4, std_min=floor, smoothing=0.0))
     env = gym.make("mppi_gym/PointNav-v0")
     obs, _ = env.reset(seed=0)
     for _ in range(3):
