@@ -67,7 +67,18 @@ def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):
                      log=lambda _: None) == []  # both complete: nothing runs again
     report = run_dir(tmp_path, cell, "mppi") / "episodes.json"
     assert not is_done(report, eval_argv(cell, "mppi", report.parent, episodes=1))  # other K
-    assert len(ran) == 3
+    # A run whose planner settings are no longer the planner's defaults is run again.
+    risk = run_dir(tmp_path, cell, "risk") / "episodes.json"
+    argv = eval_argv(cell, "risk", risk.parent, episodes=1, extra=TINY)
+    assert is_done(risk, argv)
+    doc = json.loads(risk.read_text())
+    doc["agents"][0]["settings"]["planner"]["settings"]["alpha"] = 0.5  # not the default
+    risk.write_text(json.dumps(doc))
+    assert not is_done(risk, argv)
+    assert "(old settings)" in results_markdown(load_results(tmp_path), [cell], "the test")
+    assert [p for _, p, _ in run_sweep(tmp_path, [cell], episodes=1, extra=TINY, run=run,
+                                       log=lambda _: None)] == ["risk"]
+    assert len(ran) == 4
 
     other = Cell("PandaReach", "mppi_gym/PandaReach-v0", {}, ("mppi", "risk"))
     text = write_results(tmp_path, [cell, other], "the test").read_text()

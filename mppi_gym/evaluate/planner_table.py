@@ -200,13 +200,29 @@ def _without_out(argv: Sequence[str]) -> list[str]:
 
 
 def is_done(report: Path, argv: Sequence[str]) -> bool:
-    """Whether ``report`` holds a complete run of exactly ``argv`` (less ``--out``)."""
+    """Whether ``report`` holds a complete run of exactly ``argv`` (less ``--out``), made
+    with the planner settings that command gets today (a changed default makes it stale)."""
     try:
         doc = json.loads(report.read_text())
     except (OSError, ValueError):
         return False
     command = shlex.split(str(doc.get("command", "")))[1:]  # less "mppi-gym"
-    return bool(doc.get("complete")) and _without_out(command) == _without_out(argv)
+    return (bool(doc.get("complete")) and _without_out(command) == _without_out(argv)
+            and _default_settings(doc))
+
+
+def _default_settings(doc: Mapping[str, Any]) -> bool:
+    """Whether every planner agent of a report ran with its planner's default settings (the
+    sweep passes none)."""
+    for agent in doc.get("agents") or []:
+        planner = (agent.get("settings") or {}).get("planner") or {}
+        cls = PLANNERS.get(str(planner.get("name")))
+        if cls is None:
+            continue
+        today = json.loads(json.dumps(dataclasses.asdict(cls.Settings())))
+        if planner.get("settings") != today:
+            return False
+    return True
 
 
 def _subprocess_eval(argv: Sequence[str]) -> int:
@@ -258,6 +274,7 @@ class CellResult:
         complete: whether the run finished.
         engine: the rollout engine.
         batch_episodes: episodes planned per engine call (act times are those calls').
+        stale: the planner ran with settings that are no longer its defaults.
     """
 
     key: str
@@ -275,6 +292,7 @@ class CellResult:
     complete: bool
     engine: str = "mujoco"
     batch_episodes: int = 1
+    stale: bool = False
 
 
 def _result(key: str, planner: str, doc: Mapping[str, Any]) -> CellResult:
@@ -298,7 +316,8 @@ def _result(key: str, planner: str, doc: Mapping[str, Any]) -> CellResult:
         samples=config.get("num_samples"), horizon=config.get("horizon"),
         machine=where, complete=bool(doc.get("complete")),
         engine=str((agent.get("settings") or {}).get("engine") or "mujoco"),
-        batch_episodes=int(doc.get("batch_episodes") or 1))
+        batch_episodes=int(doc.get("batch_episodes") or 1),
+        stale=not _default_settings(doc))
 
 
 def load_results(root: Path) -> list[CellResult]:
@@ -315,7 +334,8 @@ def _cell_text(r: CellResult | None) -> str:
         return "not run"
     tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
     act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
-    return f"{r.successes}/{r.episodes}, {tts}, {act}" + ("" if r.complete else " (stopped)")
+    return (f"{r.successes}/{r.episodes}, {tts}, {act}" + ("" if r.complete else " (stopped)")
+            + (" (old settings)" if r.stale else ""))
 
 
 def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None = None,
@@ -362,7 +382,7 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
         "Where the randomized model variants disagree the most: PandaPushObjects with object "
         "E (the T shape, a random goal of the three), OmniPushBox from start B, "
         "MobilePickPlace. Risk-aware MPPI rolls each sequence out on all V variants and "
-        "weighs its mean cost (`RiskSettings`' default): `risk` at MPPI's K (K / V "
+        f"weighs {_risk_rule()} (`RiskSettings`' default): `risk` at MPPI's K (K / V "
         "sequences; where K is no multiple of V, the next one: OmniPushBox 304 for 300), "
         f"`{RISK_EQUAL_SEQUENCES}` at MPPI's number of sequences (K x V rollouts, V times the "
         "work).", "",
@@ -381,12 +401,21 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
             fail = 1 - r.successes / r.episodes if r.episodes else float("nan")
             tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
             act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
-            stopped = "" if r.complete else " (stopped)"
+            stopped = ("" if r.complete else " (stopped)") + (" (old settings)" if r.stale else "")
             lines.append(f"| {c.key} | {p} | {r.samples or '-'} | {r.successes}/{r.episodes}"
                          f"{stopped} | "
                          f"{r.episodes - r.successes}/{r.episodes} ({100 * fail:.0f} %) | "
                          f"{tts} | {act} |")
     return "\n".join(lines) + "\n"
+
+
+def _risk_rule() -> str:
+    """What risk-aware MPPI's default settings weigh a sequence by, in words."""
+    rule = PLANNERS["risk"].Settings()
+    if rule.risk == "cvar":
+        return (f"the CVaR of its costs (the mean of its worst {100 * rule.alpha:g} % of "
+                "variants)")
+    return {"mean": "its mean cost", "worst": "its worst cost"}[rule.risk]
 
 
 def _kt(by: Mapping[tuple[str, str], CellResult], cell: Cell) -> str:
