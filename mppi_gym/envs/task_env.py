@@ -114,7 +114,10 @@ class TaskEnv(MujocoEnv):
         # queued behind the planner's work.
         self.task.check_cost_terms(1, 1)
         self._cost_terms = jax.jit(self.task.cost_terms)
-        self._host = jax.devices("cpu")[0]
+        try:
+            self._host: jax.Device | None = jax.devices("cpu")[0]
+        except RuntimeError:  # JAX_PLATFORMS without cpu: JAX's default device, as asked
+            self._host = None
         # Puts back the fields the running episode's scene edits wrote into self.model.
         self._undo_scene: tuple[mujoco.MjModel, Callable[[], None]] | None = None
         obs_space = spaces.Box(-np.inf, np.inf, shape=(self.task.obs_dim,), dtype=np.float64)
