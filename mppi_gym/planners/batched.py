@@ -112,6 +112,10 @@ class EpisodeBatch:
         self._scenes: list[np.ndarray | None] = [None] * self.episodes
         self._goals: tuple[np.ndarray, jax.Array] | None = None
         self._splice: Any = None  # jitted: fresh warm starts spliced into the kept ones
+        # jitted: the E episodes' inputs split, and their outputs stacked, in one call each
+        # (E eager slices of four arrays cost ~1 ms a plan on a CPU at E = 4)
+        self._unstack: Any = None
+        self._stack: Any = None
         self._initial: Any = None  # jitted: every episode's first warm start
         self.last_batch: BatchDiagnostics | None = None
 
@@ -155,19 +159,23 @@ class EpisodeBatch:
         fn = self._jitted(final, next_iteration)
         traj = handed_to_jax(traj)  # one cast; its row slices are contiguous
         k = self.config.num_samples
+        if self._unstack is None:
+            e = self.episodes
+            self._unstack = jax.jit(lambda tree: [jax.tree.map(lambda x, i=i: x[i], tree)
+                                                  for i in range(e)])
+            self._stack = jax.jit(lambda outs: jax.tree.map(lambda *xs: jnp.stack(xs), *outs))
 
         def rows(x: Any, i: int) -> Any:
             return None if x is None else x[i * k:(i + 1) * k]
 
         outs = []
-        for i in range(self.episodes):
+        for i, (c, g, st, n) in enumerate(self._unstack((controls, goals, state, noise))):
             part = dataclasses.replace(
                 traj, qpos=rows(traj.qpos, i), qvel=rows(traj.qvel, i),
                 sensordata=rows(traj.sensordata, i), diverged=rows(traj.diverged, i),
                 rolled=rows(traj.rolled, i))
-            outs.append(fn(part, controls[i], goals[i],
-                           jax.tree.map(lambda x, i=i: x[i], state), noise[i]))
-        return jax.tree.map(lambda *xs: jnp.stack(xs), *outs)
+            outs.append(fn(part, c, g, st, n))
+        return self._stack(outs)
 
     def _vmapped_update(self, final: bool, next_iteration: int) -> Any:
         """:meth:`_update_fn` over the E episodes as one jitted ``vmap``: the same arguments
