@@ -10,7 +10,8 @@ then benchmarks/planners/RESULTS.md; resumable: a cell whose report is complete 
         --out benchmarks/planners/device                   # the device's cells
 
 Each cell is one ``mppi-gym eval`` in a process of its own; see
-:mod:`mppi_gym.evaluate.planner_table` for the cells and the table.
+:mod:`mppi_gym.evaluate.planner_table` for the cells and
+:mod:`mppi_gym.evaluate.planner_results` for the table.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from mppi_gym.evaluate.planner_results import write_results
 from mppi_gym.evaluate.planner_table import (
     FIRST_SEED,
     NUM_SEEDS,
@@ -27,7 +29,6 @@ from mppi_gym.evaluate.planner_table import (
     run_dir,
     run_sweep,
     sweep_cells,
-    write_results,
 )
 from mppi_gym.planners import PLANNERS
 

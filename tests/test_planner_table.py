@@ -1,5 +1,6 @@
-"""The planner sweep (mppi_gym.evaluate.planner_table): its cells run through ``mppi-gym eval``,
-a finished cell is not run again, and RESULTS.md says what the cells' reports hold."""
+"""The planner sweep (mppi_gym.evaluate.planner_table, planner_results): its cells run through
+``mppi-gym eval``, a finished cell is not run again, and RESULTS.md says what the cells'
+reports hold."""
 
 from __future__ import annotations
 
@@ -9,17 +10,15 @@ from pathlib import Path
 import mppi_gym
 from mppi_gym.cli import main
 from mppi_gym.envs import TASKS
+from mppi_gym.evaluate.planner_results import load_results, results_markdown, write_results
 from mppi_gym.evaluate.planner_table import (
     FIRST_SEED,
     Cell,
     eval_argv,
     is_done,
-    load_results,
-    results_markdown,
     run_dir,
     run_sweep,
     sweep_cells,
-    write_results,
 )
 from mppi_gym.planners import PLANNERS
 
@@ -105,7 +104,7 @@ def test_a_tiny_sweep_resumes_and_its_table_is_its_reports(tmp_path):
 
 
 def test_a_stopped_run_says_so_in_both_tables():
-    from mppi_gym.evaluate.planner_table import CellResult
+    from mppi_gym.evaluate.planner_results import CellResult
 
     cell = Cell("PointNav", "mppi_gym/PointNav-v0", {}, ("mppi", "risk"), risk=True)
     stopped = CellResult(key="PointNav", planner="risk", env_id=cell.env_id, env_kwargs={},
@@ -118,7 +117,7 @@ def test_a_stopped_run_says_so_in_both_tables():
 
 
 def test_a_table_of_runs_on_two_machines_says_which_ran_where():
-    from mppi_gym.evaluate.planner_table import CellResult
+    from mppi_gym.evaluate.planner_results import CellResult
 
     cells = [Cell(key, f"mppi_gym/{key}-v0", {}, ("mppi",)) for key in ("PointNav", "PandaPush")]
     runs = [CellResult(key=c.key, planner="mppi", env_id=c.env_id, env_kwargs={}, episodes=2,
