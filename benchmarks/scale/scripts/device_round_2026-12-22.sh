@@ -10,20 +10,8 @@
 # eight files, none deeper than its folder limit: phase B's first call lost most of its runs).
 # Usage (on the device, site unpacked): PHASE=A bash benchmarks/scale/scripts/device_round_2026-12-22.sh
 set -u
-export PYTHONPATH=/tmp/site312:$PWD XLA_PYTHON_CLIENT_PREALLOCATE=false
-T0=$SECONDS; LIMIT=${LIMIT:-570}
-left() { echo $(( LIMIT - (SECONDS - T0) )); }
-run() {  # run SECONDS NAME CMD...: a step under its own timeout, its log in $OUT/logs
-  local budget=$1 name=$2; shift 2
-  local have; have=$(left)
-  (( have < 30 )) && { echo "skipped $name: $have s left" | tee -a "$OUT/round.log"; return; }
-  (( budget > have - 10 )) && budget=$(( have - 10 ))
-  echo "start $name at $((SECONDS - T0)) s (budget $budget s)" >> "$OUT/round.log"
-  timeout "$budget" "$@" > "$OUT/logs/$name.log" 2>&1
-  echo "end $name at $((SECONDS - T0)) s, exit $?" >> "$OUT/round.log"
-}
-mkdir -p "$OUT/logs" "$OUT/scale" "$OUT/latency" "$OUT/planners" "$OUT/paper"
-nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$OUT/gpu.txt"
+. "$(dirname "$0")/round_steps.sh"
+mkdir -p "$OUT/scale" "$OUT/latency" "$OUT/planners" "$OUT/paper"
 case "${PHASE:-A}" in
 A|C)
   for task in PandaPush MobilePickPlace; do
@@ -44,5 +32,4 @@ B)
     --only "${rows%,}" --out "$OUT/paper"
   ;;
 esac
-cat "$OUT/round.log"; tail -n 4 "$OUT"/logs/*.log
-tar -czf /tmp/round.tgz -C "$OUT" . && mv /tmp/round.tgz "$OUT/round.tgz"
+pack

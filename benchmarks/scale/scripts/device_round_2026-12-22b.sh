@@ -12,24 +12,12 @@
 #      risk-aware MPPI at MPPI's number of sequences (K x V = 8192, one episode per call).
 # Usage (on the device, site unpacked): PHASE=A bash benchmarks/scale/scripts/device_round_2026-12-22b.sh
 set -u
-export PYTHONPATH=/tmp/site312:$PWD XLA_PYTHON_CLIENT_PREALLOCATE=false
-T0=$SECONDS; LIMIT=${LIMIT:-570}
-left() { echo $(( LIMIT - (SECONDS - T0) )); }
-run() {  # run SECONDS NAME CMD...: a step under its own timeout, its log in $OUT/logs
-  local budget=$1 name=$2; shift 2
-  local have; have=$(left)
-  (( have < 30 )) && { echo "skipped $name: $have s left" | tee -a "$OUT/round.log"; return; }
-  (( budget > have - 10 )) && budget=$(( have - 10 ))
-  echo "start $name at $((SECONDS - T0)) s (budget $budget s)" >> "$OUT/round.log"
-  timeout "$budget" "$@" > "$OUT/logs/$name.log" 2>&1
-  echo "end $name at $((SECONDS - T0)) s, exit $?" >> "$OUT/round.log"
-}
+. "$(dirname "$0")/round_steps.sh"
 fits() {  # fits JSON: 10/10 and act median <= 20 ms
   python -c "import json,sys; s=json.load(open(sys.argv[1]))['summary']; \
 sys.exit(0 if s['successes'] == s['episodes'] == 10 and s['act_ms']['median'] <= 20.0 else 1)" "$1"
 }
-mkdir -p "$OUT/logs" "$OUT/scale" "$OUT/rate" "$OUT/planners"
-nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$OUT/gpu.txt"
+mkdir -p "$OUT/scale" "$OUT/rate" "$OUT/planners"
 PICK=mppi_gym/MobilePickPlace-v0
 case "${PHASE:-A}" in
 A)
@@ -66,5 +54,4 @@ C)
   run 300 planners_risk_kv ${argv/#mppi-gym/python -m mppi_gym.cli}
   ;;
 esac
-cat "$OUT/round.log"; tail -n 4 "$OUT"/logs/*.log
-tar -czf /tmp/round.tgz -C "$OUT" . && mv /tmp/round.tgz "$OUT/round.tgz"
+pack
