@@ -93,13 +93,22 @@ def load_results(root: Path) -> list[CellResult]:
     return results
 
 
+def _times(r: CellResult) -> tuple[str, str]:
+    """The median time to success and act time of a cell, as the tables write them."""
+    tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
+    return tts, (f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-")
+
+
+def _marks(r: CellResult) -> str:
+    """What a cell's successes carry: a run that did not finish, or ran with old settings."""
+    return ("" if r.complete else " (stopped)") + (" (old settings)" if r.stale else "")
+
+
 def _cell_text(r: CellResult | None) -> str:
     if r is None:
         return "not run"
-    tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
-    act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
-    return (f"{r.successes}/{r.episodes}, {tts}, {act}" + ("" if r.complete else " (stopped)")
-            + (" (old settings)" if r.stale else ""))
+    tts, act = _times(r)
+    return f"{r.successes}/{r.episodes}, {tts}, {act}{_marks(r)}"
 
 
 def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None = None,
@@ -163,11 +172,9 @@ def results_markdown(results: Sequence[CellResult], cells: Sequence[Cell] | None
                 lines.append(f"| {c.key} | {p} | | not run | | | |")
                 continue
             fail = 1 - r.successes / r.episodes if r.episodes else float("nan")
-            tts = f"{r.time_to_success:.2f} s" if r.time_to_success is not None else "-"
-            act = f"{r.act_ms:.1f} ms" if r.act_ms is not None else "-"
-            stopped = ("" if r.complete else " (stopped)") + (" (old settings)" if r.stale else "")
+            tts, act = _times(r)
             lines.append(f"| {c.key} | {p} | {r.samples or '-'} | {r.successes}/{r.episodes}"
-                         f"{stopped} | "
+                         f"{_marks(r)} | "
                          f"{r.episodes - r.successes}/{r.episodes} ({100 * fail:.0f} %) | "
                          f"{tts} | {act} |")
     return "\n".join(lines) + "\n"

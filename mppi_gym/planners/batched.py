@@ -112,10 +112,12 @@ class EpisodeBatch:
         self._scenes: list[np.ndarray | None] = [None] * self.episodes
         self._goals: tuple[np.ndarray, jax.Array] | None = None
         self._splice: Any = None  # jitted: fresh warm starts spliced into the kept ones
-        # jitted: the E episodes' inputs split, and their outputs stacked, in one call each
-        # (E eager slices of four arrays cost ~1 ms a plan on a CPU at E = 4)
-        self._unstack: Any = None
-        self._stack: Any = None
+        # The E episodes' inputs split, and their outputs stacked, in one jitted call each:
+        # eager JAX slices cost a dispatch apiece, E x 4 of them a plan.
+        e = self.episodes
+        self._unstack = jax.jit(lambda tree: [jax.tree.map(lambda x, i=i: x[i], tree)
+                                              for i in range(e)])
+        self._stack = jax.jit(lambda outs: jax.tree.map(lambda *xs: jnp.stack(xs), *outs))
         self._initial: Any = None  # jitted: every episode's first warm start
         self.last_batch: BatchDiagnostics | None = None
 
@@ -159,11 +161,6 @@ class EpisodeBatch:
         fn = self._jitted(final, next_iteration)
         traj = handed_to_jax(traj)  # one cast; its row slices are contiguous
         k = self.config.num_samples
-        if self._unstack is None:
-            e = self.episodes
-            self._unstack = jax.jit(lambda tree: [jax.tree.map(lambda x, i=i: x[i], tree)
-                                                  for i in range(e)])
-            self._stack = jax.jit(lambda outs: jax.tree.map(lambda *xs: jnp.stack(xs), *outs))
 
         def rows(x: Any, i: int) -> Any:
             return None if x is None else x[i * k:(i + 1) * k]

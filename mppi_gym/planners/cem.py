@@ -32,10 +32,10 @@ class CEMSettings:
         elite_fraction: share of the K samples refitted to, in (0, 1].
         num_elites: the number of elites instead (1..K); None: ``elite_fraction * K``.
         std_min: floor of the std (control units, >= 0): without one, CEM stops exploring.
-        smoothing: weight of the old std in the new, in [0, 1). 0.8: a std refitted to one
-            step's elites alone falls at once to the spread of a few nearby samples, and the
-            plan stops exploring before it reaches a contact (PandaPush, seeds 800-809, no
-            sweep's: 0/10 with 0, 9/10 with 0.8; benchmarks/NOTES.md).
+        smoothing: weight of the old std in the new, in [0, 1). A std refitted to one step's
+            elites alone falls at once to the spread of a few nearby samples, and the plan
+            stops exploring before it reaches a contact (the runs behind 0.8:
+            benchmarks/NOTES.md, "CEM's std smoothing").
     """
 
     elite_fraction: float = 0.1

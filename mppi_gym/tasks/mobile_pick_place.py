@@ -57,9 +57,9 @@ from a contact sensor on an invisible copy of each table that collides with the 
 The paper gives no weights for this task; those of :class:`PickPlaceWeights` are chosen here,
 each with its reason (the runs: benchmarks/NOTES.md, "Task tuning history"). MPPI: K = 1024,
 T = 12, for a GPU (the paper: K = 750 at 25 Hz); on a CPU pass fewer samples
-(``--samples``). ``--horizon 10 --planner-option options.cone=0`` (pyramidal friction cones)
-plans at about 59 Hz at K 1024 on an H100 instead of 41 Hz, keeping the picks, with a longer
-time to success (benchmarks/NOTES.md, "Second device round").
+(``--samples``). For 50 Hz on a GPU, ``--horizon 10 --planner-option options.cone=0``
+(pyramidal friction cones) is a cheaper copy that keeps the picks and takes longer to make
+them (the runs: benchmarks/NOTES.md, "Second device round").
 
 ## Reward for RL (``reward="shaped"``)
 The push reward's potentials on the hand's and the cube's distances
